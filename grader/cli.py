@@ -1,0 +1,134 @@
+"""The ``grader`` command line: one sub-command per job, each in its own module."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from grader import __version__
+
+EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
+
+# command path -> (module, function, help). The module is imported only when the command runs,
+# so a slow or broken import in one command never affects another.
+COMMANDS: dict[tuple[str, ...], tuple[str, str, str]] = {
+    ("run",): ("grader.run", "cli_run", "grade one submission"),
+    ("check",): ("grader.selfcheck", "cli_check", "self-check your work (public checks only)"),
+    ("batch",): ("grader.batch.runner", "cli_batch", "grade a folder or a Canvas download"),
+    ("checkoff",): ("grader.checkoff.sheet", "cli_checkoff", "write the oral-checkoff sheet"),
+    ("checkoff", "record"): ("grader.checkoff.record", "cli_record", "store the TA's checkoff"),
+    ("fixtures", "make"): ("grader.recordings.generate", "cli_make", "generate recordings"),
+    ("truth", "make"): ("grader.recordings.truthmake", "cli_truth_make", "truth from the reference"),
+    ("build", "student"): ("grader.build", "cli_build_student", "build the student edition"),
+    ("gradescope", "build"): ("grader.gradescope", "cli_gradescope_build", "build autograder.zip"),
+}
+
+
+def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
+    """Declare each command's arguments (kept here so ``grader --help`` needs no imports)."""
+    if path == ("run",):
+        p.add_argument("submission", help=".zip, folder, .py file, or git checkout")
+        p.add_argument("--out", default="grader-out", help="output folder (default grader-out/)")
+        p.add_argument("--rubric", default=None, help="rubric YAML (default assignment1)")
+        p.add_argument("--bags", default=None, help="folder of recordings with truth sidecars")
+        p.add_argument("--commit", default=None, help="grade this commit of a git checkout")
+        p.add_argument("--jobs", type=int, default=1, help=argparse.SUPPRESS)
+    elif path == ("check",):
+        p.add_argument("path", nargs="?", default=".", help="your submission (default: here)")
+        p.add_argument("--out", default="grader-check", help="output folder")
+    elif path == ("batch",):
+        p.add_argument("input", help="folder of submissions or a Canvas bulk-download zip")
+        p.add_argument("--out", required=True, help="output folder")
+        p.add_argument("--jobs", type=int, default=2, help="submissions graded at once")
+        p.add_argument("--timeout", type=float, default=None, help="seconds per submission")
+        p.add_argument("--rubric", default=None)
+        p.add_argument("--bags", default=None)
+        p.add_argument("--roster", default=None, help="roster CSV mapping ids to names/SIS ids")
+        p.add_argument("--assignment-id", default="0", help="Canvas assignment id for grades.csv")
+        p.add_argument("--assignment-name", default="Assignment 1")
+        p.add_argument("--no-similarity", action="store_true")
+    elif path == ("checkoff",):
+        p.add_argument("submission")
+        p.add_argument("--results", default="grader-out", help="folder of results.json")
+    elif path == ("checkoff", "record"):
+        p.add_argument("submission")
+        p.add_argument("--results", default="grader-out")
+        p.add_argument("--deduct", type=float, default=None)
+        p.add_argument("--note", default="")
+        p.add_argument("--file", default=None, help="a filled checkoff YAML")
+    elif path == ("fixtures", "make"):
+        p.add_argument("--full", action="store_true", help="full resolution, into the cache")
+        p.add_argument("--out", default=None, help="output folder")
+        p.add_argument("--seed", type=int, default=None)
+        p.add_argument("--only", nargs="*", default=None, help="names of recordings to make")
+    elif path == ("truth", "make"):
+        p.add_argument("recording")
+        p.add_argument("--topic", default="/oakd/points")
+        p.add_argument("--force", action="store_true", help="overwrite an existing sidecar")
+    elif path == ("build", "student"):
+        p.add_argument("--out", required=True)
+    elif path == ("gradescope", "build"):
+        p.add_argument("--out", default="autograder.zip")
+        p.add_argument("--rubric", default=None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser for every command."""
+    parser = argparse.ArgumentParser(prog="grader", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"grader {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    groups: dict[str, argparse._SubParsersAction] = {}
+    for path, (_mod, _fn, help_text) in COMMANDS.items():
+        if len(path) == 1:
+            p = sub.add_parser(path[0], help=help_text)
+            p.set_defaults(_path=path)
+            _add_arguments(path, p)
+            if path[0] in ("checkoff",):
+                # ``checkoff record`` hangs off the same word; parsed by hand in main().
+                pass
+        else:
+            head = path[0]
+            if head not in groups:
+                if head in ("checkoff",):
+                    continue
+                g = sub.add_parser(head, help=f"{head} commands")
+                groups[head] = g.add_subparsers(dest="subcommand", metavar="SUBCOMMAND")
+                g.set_defaults(_path=None, _group=g)
+            p = groups[head].add_parser(path[1], help=help_text)
+            p.set_defaults(_path=path)
+            _add_arguments(path, p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line.
+
+    Returns:
+        The exit status: 0 when a result was written, 2 for bad arguments, 3 for a grader fault.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:2] == ["checkoff", "record"]:
+        p = argparse.ArgumentParser(prog="grader checkoff record")
+        _add_arguments(("checkoff", "record"), p)
+        try:
+            args = p.parse_args(argv[2:])
+        except SystemExit as exc:
+            return int(exc.code or 0) and EXIT_USAGE
+        args._path = ("checkoff", "record")
+    else:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:
+            return int(exc.code or 0) and EXIT_USAGE
+        if not getattr(args, "_path", None):
+            group = getattr(args, "_group", parser)
+            group.print_help(sys.stderr)
+            return EXIT_USAGE
+    module, fn, _ = COMMANDS[args._path]
+    return int(getattr(importlib.import_module(module), fn)(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""What a graded run leaves behind: the validated, parent-side record the checks score.
+
+The sandbox's parent side builds these from the worker's JSON/.npy output after validating
+every value; checks read only these, never the worker's files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from grader.recordings.model import Cloud
+from grader.recordings.truth import TruthFrame
+
+
+@dataclass
+class StudentError:
+    """An exception (or a kill) in student code, located at the student's own line."""
+
+    kind: str  # "exception", "timeout", "memory", "crash", "exit", "killed"
+    message: str  # one line, e.g. "ZeroDivisionError: division by zero"
+    file: str | None = None  # relative to the submission root
+    line: int | None = None
+    text: str | None = None  # the source line
+    traceback: list[dict[str, Any]] = field(default_factory=list)  # {file, line, func, text}
+
+    def short(self) -> str:
+        where = f" at {self.file}:{self.line}" if self.file and self.line else ""
+        return f"{self.message}{where}"
+
+
+@dataclass
+class MarkerData:
+    """One visualization_msgs/Marker as published (validated numbers only)."""
+
+    topic: str
+    ns: str
+    id: int
+    type: int  # Marker.CYLINDER == 3, TEXT_VIEW_FACING == 9, ...
+    action: int  # ADD 0, DELETE 2, DELETEALL 3
+    frame_id: str
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]  # x, y, z, w
+    scale: tuple[float, float, float]
+    color: tuple[float, float, float, float]  # r, g, b, a
+    text: str = ""
+
+
+@dataclass
+class PublishedCloud:
+    """A PointCloud2 the node published, with what its header claimed and what decoded."""
+
+    topic: str
+    frame_id: str
+    height: int
+    width: int
+    point_step: int
+    row_step: int
+    data_len: int
+    fields: list[dict[str, Any]]
+    cloud: Cloud | None  # None when it could not be decoded
+    problem: str | None = None  # why it is malformed, if it is
+
+
+@dataclass
+class Publish:
+    """Any message published, summarized (topic, ROS type name, a small JSON summary)."""
+
+    topic: str
+    type: str
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class FrameRun:
+    """What the node did with one input cloud."""
+
+    index: int
+    stamp_ns: int
+    ok: bool
+    seconds: float  # wall time of the callback, measured in the worker
+    cpu_seconds: float = 0.0
+    error: StudentError | None = None
+    clouds: list[PublishedCloud] = field(default_factory=list)
+    markers: list[MarkerData] = field(default_factory=list)
+    publishes: list[Publish] = field(default_factory=list)
+    logs: list[str] = field(default_factory=list)
+
+    def clouds_on(self, topic: str) -> list[PublishedCloud]:
+        return [c for c in self.clouds if c.topic == topic]
+
+
+@dataclass
+class RecordingRun:
+    """A recording fed through the node: per-frame results in input order."""
+
+    name: str
+    frames: list[FrameRun] = field(default_factory=list)
+    frames_total: int = 0  # frames the recording has; len(frames) may be fewer (time-out)
+    stopped: StudentError | None = None  # why the run stopped early, if it did
+
+
+@dataclass
+class ProbeResult:
+    """A direct call of a pipeline method on controlled input."""
+
+    name: str  # probe id, e.g. "box_filter"
+    method: str  # the method actually called (after resolving renames)
+    ok: bool
+    value: Any = None  # decoded return: arrays as np.ndarray, tuples as tuple, ...
+    error: StudentError | None = None
+    seconds: float = 0.0
+    note: str = ""  # how the call was made / resolved
+
+
+@dataclass
+class GuardEvent:
+    """Something the worker's guards blocked or observed (evidence for the TA)."""
+
+    what: str  # "import-banned", "socket", "subprocess", "write-outside", "read-forbidden", ...
+    detail: str
+    file: str | None = None
+    line: int | None = None
+    blocked: bool = True
+
+
+@dataclass
+class RunEvidence:
+    """Everything the sandboxed run produced for one submission."""
+
+    imported: bool = False
+    import_error: StudentError | None = None
+    constructed: bool = False
+    construct_error: StudentError | None = None
+    node_class: str | None = None
+    pipeline_class: str | None = None
+    config: dict[str, Any] = field(default_factory=dict)  # JSON-able cfg values read off the node
+    subscriptions: list[dict[str, Any]] = field(default_factory=list)  # {topic, type, depth}
+    publishers: list[dict[str, Any]] = field(default_factory=list)  # {topic, type, depth}
+    timers: list[dict[str, Any]] = field(default_factory=list)  # {period}
+    recordings: dict[str, RecordingRun] = field(default_factory=dict)
+    probes: dict[str, ProbeResult] = field(default_factory=dict)
+    guards: list[GuardEvent] = field(default_factory=list)
+    stdout_tail: str = ""
+    wall_seconds: float = 0.0
+    restarts: int = 0
+    stopped: StudentError | None = None  # whole-run limit hit
+
+
+@dataclass
+class FrameTruth:
+    """One input frame as the parent knows it: decoded cloud, truth and point labels."""
+
+    index: int
+    stamp_ns: int
+    cloud: Cloud
+    truth: TruthFrame | None
+    plane_index: np.ndarray | None = None  # int16 per point: index into truth.planes or -1
+    cylinder_index: np.ndarray | None = None  # int16 per point: index into truth.cylinders or -1
+
+
+@dataclass
+class RecordingTruth:
+    """A recording as graded: frames with truth, in order."""
+
+    name: str
+    path: str
+    frames: list[FrameTruth]
+    full_resolution: bool = False
