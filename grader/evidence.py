@@ -169,3 +169,25 @@ class RecordingTruth:
     path: str
     frames: list[FrameTruth]
     full_resolution: bool = False
+
+
+@dataclass
+class ProbeSpec:
+    """A method-level call the checks want made inside the worker.
+
+    ``methods`` are candidate names tried in order on the target (renamed helpers: e.g.
+    ``["find_plane_ransac", "ransac_plane", "segment_plane"]``); the worker records which one it
+    called. ``args``/``kwargs`` hold JSON-able values and numpy arrays (sent as .npy).
+    ``target``: "pipeline" (the node's pipeline object, or the pipeline class constructed with
+    the module's config), "node", or "module" (module-level functions).
+    """
+
+    name: str
+    methods: list[str]
+    args: list[Any] = field(default_factory=list)
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    target: str = "pipeline"
+    seed: int = 0  # reseeded before the call, so a randomized method is repeatable
+    # When set, the method is called once per entry (each a list of positional args) and the
+    # value is the list of results, so 1,000 scalar rgb_to_hsv calls cost one round trip.
+    calls: list[list[Any]] | None = None

@@ -84,11 +84,122 @@ def encode_cloud(
     )
 
 
+_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
+def _where(msg: CloudMessage) -> str:
+    return f"frame #{msg.index} (stamp {msg.stamp_ns})"
+
+
+def _column(
+    buf: np.ndarray, msg: CloudMessage, offset: int, dtype: str, last: tuple[int, ...] = ()
+) -> np.ndarray:
+    """A strided (height, width, *last) view of one field, no copy."""
+    shape = (msg.height, msg.width, *last)
+    if msg.height * msg.width == 0:
+        return np.zeros(shape, dtype=dtype)
+    strides = (msg.row_step, msg.point_step, *([np.dtype(dtype).itemsize] * len(last)))
+    return np.ndarray(
+        shape, dtype=np.dtype(dtype).newbyteorder("<"), buffer=buf, offset=offset, strides=strides
+    )
+
+
 def decode_cloud(msg: CloudMessage) -> Cloud:
     """Decode xyz and colour by the fields the message declares.
+
+    Any layout is read through strided views of ``data`` (no per-point Python): x, y, z as
+    float32 or float64 at any offsets; colour from a packed ``rgb``/``rgba`` field (float32 or
+    uint32 holding B, G, R at offset +0, +1, +2) or from ``r``, ``g``, ``b`` uint8 fields; other
+    single-valued numeric fields go to ``Cloud.extra``. Organized order and NaNs are kept.
+
+    Args:
+        msg: The message.
+
+    Returns:
+        The cloud (``xyz`` float32 (N, 3), ``rgb`` uint8 (N, 3) or None, N = height * width).
 
     Raises:
         RecordingError: Big-endian, missing x/y/z, fields past ``point_step``, or a data
             length that disagrees with ``row_step * height``; the message names the frame.
     """
-    raise NotImplementedError  # owned by the recordings-io work
+    where = _where(msg)
+    if msg.is_bigendian:
+        raise RecordingError(f"{where}: big-endian clouds are not supported")
+    h, w, step, row = msg.height, msg.width, msg.point_step, msg.row_step
+    if h < 0 or w < 0 or step < 0 or row < 0:
+        raise RecordingError(f"{where}: negative height, width, point_step or row_step")
+    data = np.asarray(msg.data)
+    if data.dtype != np.uint8 or data.ndim != 1:
+        data = np.ascontiguousarray(data).reshape(-1).view(np.uint8)
+    if not data.flags.c_contiguous:
+        data = np.ascontiguousarray(data)
+    if h * w > 0:
+        if step == 0:
+            raise RecordingError(f"{where}: point_step is 0")
+        if row < step * w:
+            raise RecordingError(
+                f"{where}: row_step {row} is less than point_step {step} x width {w}"
+            )
+    if data.nbytes != row * h:
+        raise RecordingError(
+            f"{where}: data holds {data.nbytes} bytes, not row_step {row} x height {h}"
+        )
+    by_name: dict[str, Field] = {}
+    for f in msg.fields:
+        dtype = _DTYPES.get(f.datatype)
+        if dtype is None:
+            raise RecordingError(f"{where}: field {f.name!r} has unknown datatype {f.datatype}")
+        if f.offset + np.dtype(dtype).itemsize * max(f.count, 1) > step:
+            raise RecordingError(
+                f"{where}: field {f.name!r} (offset {f.offset}, {dtype} x {f.count}) "
+                f"does not fit in point_step {step}"
+            )
+        by_name.setdefault(f.name, f)
+    missing = [c for c in "xyz" if c not in by_name]
+    if missing:
+        have = ", ".join(by_name) or "none"
+        raise RecordingError(f"{where}: no {'/'.join(missing)} field (fields: {have})")
+    fx, fy, fz = (by_name[c] for c in "xyz")
+    for f in (fx, fy, fz):
+        if f.datatype not in (7, 8):
+            raise RecordingError(
+                f"{where}: field {f.name!r} is {_DTYPES[f.datatype]}, not float32 or float64"
+            )
+    n = h * w
+    if (
+        fx.datatype == fy.datatype == fz.datatype == FLOAT32
+        and fy.offset == fx.offset + 4
+        and fz.offset == fx.offset + 8
+    ):
+        # The common case (OAK-D): one strided copy of 12 contiguous bytes per point.
+        xyz = np.ascontiguousarray(_column(data, msg, fx.offset, "f4", (3,))).reshape(n, 3)
+    else:
+        xyz = np.empty((h, w, 3), dtype=np.float32)
+        for k, f in enumerate((fx, fy, fz)):
+            xyz[:, :, k] = _column(data, msg, f.offset, _DTYPES[f.datatype])
+        xyz = xyz.reshape(n, 3)
+    rgb = None
+    packed = by_name.get("rgb") or by_name.get("rgba")
+    if packed is not None and packed.datatype in (5, 6, 7):
+        bgr = _column(data, msg, packed.offset, "u1", (3,))
+        rgb = np.ascontiguousarray(bgr[:, :, ::-1]).reshape(n, 3)
+    elif all(c in by_name and by_name[c].datatype == 2 for c in "rgb"):
+        rgb = np.empty((h, w, 3), dtype=np.uint8)
+        for k, c in enumerate("rgb"):
+            rgb[:, :, k] = _column(data, msg, by_name[c].offset, "u1")
+        rgb = rgb.reshape(n, 3)
+    used = {"x", "y", "z", "rgb", "rgba"} | ({"r", "g", "b"} if packed is None else set())
+    extra = {
+        name: _column(data, msg, f.offset, _DTYPES[f.datatype]).reshape(n).copy()
+        for name, f in by_name.items()
+        if name not in used and f.count == 1
+    }
+    return Cloud(
+        xyz=xyz,
+        rgb=rgb,
+        height=h,
+        width=w,
+        stamp_ns=msg.stamp_ns,
+        frame_id=msg.frame_id,
+        extra=extra,
+    )

@@ -1,0 +1,480 @@
+"""Plane segmentation: floor, ceiling and table removed, cylinders and walls kept."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from grader.checks.base import CheckContext, CheckResult, register
+from grader.checks.conventions import read_plane_return
+from grader.checks.matching import box_of, frame_error, graded_recordings, pair_frames, run_problem
+from grader.evidence import FrameRun, FrameTruth, ProbeSpec, PublishedCloud
+from grader.recordings.labels import label_points
+
+CATEGORY = "plane_segmentation"
+REMOVABLE = ("floor", "ceiling", "table")
+PROBE_NAME = "find_plane_ransac"
+PLANE_METHODS = [
+    "find_plane_ransac",
+    "ransac_plane",
+    "plane_ransac",
+    "find_plane",
+    "fit_plane_ransac",
+    "segment_plane",
+    "fit_plane",
+    "detect_plane",
+]
+DEFAULT_SEED = 20261212  # the rubric's seed; params["seed"] overrides
+DEFAULTS: dict[str, Any] = {
+    "removed_fraction": 0.90,
+    "kept_fraction": 0.90,
+    "grid": 0.04,
+    "wall_kept_fraction": 0.5,
+    # A kept cylinder/wall cell may be filled from a neighbouring cell: a voxel grid coarser
+    # than the 4 cm cells moves points across a cell border.
+    "kept_neighbourhood": 1,
+    # Cylinder points this close to a floor/table are removed with it by a correct node.
+    "plane_margin": 0.03,
+    "min_cells": 5,  # fewer truth cells than this: the surface is not judged on that frame
+    "plane_tol": 0.03,
+    "cylinder_tol": 0.02,
+    "noise_per_z2": 0.005,
+}
+_FLOOR_Y = 0.30
+
+
+def plane_probe_input(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The probe's points: a floor at y = 0.30, a wall at z = 1.9 and two cylinders.
+
+    Args:
+        seed: Seeds the noise and the order.
+
+    Returns:
+        ``(points (N, 3) float64, floor mask)``, about 3,000 points, shuffled.
+    """
+    rng = np.random.default_rng(seed)
+    floor = np.column_stack(
+        [
+            rng.uniform(-0.8, 0.8, 1800),
+            _FLOOR_Y + rng.normal(0, 0.003, 1800),
+            rng.uniform(0.4, 1.8, 1800),
+        ]
+    )
+    wall = np.column_stack(
+        [rng.uniform(-0.8, 0.8, 800), rng.uniform(-0.5, 0.28, 800), 1.9 + rng.normal(0, 0.003, 800)]
+    )
+    cyl = []
+    for cx, cz in ((-0.3, 1.0), (0.35, 1.4)):
+        # The half facing the camera, as a depth camera sees it.
+        ang = np.arctan2(-cz, -cx) + rng.uniform(-np.pi / 2, np.pi / 2, 200)
+        cyl.append(
+            np.column_stack(
+                [cx + 0.055 * np.cos(ang), rng.uniform(-0.10, 0.28, 200), cz + 0.055 * np.sin(ang)]
+            )
+        )
+    pts = np.vstack([floor, wall, *cyl])
+    is_floor = np.zeros(len(pts), dtype=bool)
+    is_floor[: len(floor)] = True
+    order = rng.permutation(len(pts))
+    return pts[order], is_floor[order]
+
+
+def plane_probes(seed: int) -> list[ProbeSpec]:
+    """The method-level probe of ``find_plane_ransac`` (evidence only; scoring is scene-level).
+
+    Args:
+        seed: The rubric's seed (the same value must reach the check as ``params["seed"]``,
+            or be the default 20261212).
+
+    Returns:
+        One probe: the student's plane method called on :func:`plane_probe_input`.
+    """
+    pts, _ = plane_probe_input(seed)
+    return [
+        ProbeSpec(
+            name=PROBE_NAME, methods=list(PLANE_METHODS), args=[pts], target="pipeline", seed=seed
+        )
+    ]
+
+
+def _cells(xyz: np.ndarray, grid: float) -> np.ndarray:
+    """Encode the grid cell of each point as one int64."""
+    ijk = np.floor(xyz / grid).astype(np.int64) + (1 << 20)
+    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+
+def _dilate(cells: np.ndarray, k: int) -> np.ndarray:
+    if k <= 0 or len(cells) == 0:
+        return cells
+    r = np.arange(-k, k + 1, dtype=np.int64)
+    offs = ((r[:, None, None] << 42) + (r[None, :, None] << 21) + r[None, None, :]).reshape(-1)
+    return np.unique((cells[:, None] + offs[None, :]).reshape(-1))
+
+
+@dataclass
+class FrameTruthCells:
+    """The grid cells the truth puts each kind of surface in, inside the box."""
+
+    removable: dict[int, np.ndarray]  # plane index -> unique cells
+    cylinders: dict[int, np.ndarray]
+    walls: dict[int, np.ndarray]
+    kinds: dict[int, str]
+
+
+def truth_cells(ft: FrameTruth, params: dict[str, Any]) -> FrameTruthCells:
+    """Cells of the input frame's truth planes and cylinders inside the box."""
+    assert ft.truth is not None
+    lo, hi = box_of(params)
+    xyz = np.asarray(ft.cloud.xyz, dtype=np.float64)
+    fin = np.isfinite(xyz).all(axis=1)
+    inbox = (
+        fin
+        & np.all(np.where(fin[:, None], xyz, 0) >= lo, axis=1)
+        & np.all(np.where(fin[:, None], xyz, 0) <= hi, axis=1)
+    )
+    if (
+        ft.plane_index is not None
+        and ft.cylinder_index is not None
+        and len(ft.plane_index) == len(xyz)
+    ):
+        pi, ci = np.asarray(ft.plane_index), np.asarray(ft.cylinder_index)
+    else:
+        pi, ci = label_points(
+            xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
+        )
+    p = xyz[inbox]
+    pi, ci = pi[inbox], ci[inbox]
+    cells = _cells(p, float(params["grid"]))
+    kinds = {k: pl.kind for k, pl in enumerate(ft.truth.planes)}
+    near_removable = np.zeros(len(p), dtype=bool)
+    for pl in ft.truth.planes:
+        if pl.kind in REMOVABLE:
+            a, b, c, d = (float(x) for x in pl.coeffs)
+            nrm = max(float(np.sqrt(a * a + b * b + c * c)), 1e-12)
+            near_removable |= np.abs(p @ np.array([a, b, c]) + d) / nrm <= float(
+                params["plane_margin"]
+            )
+    removable = {k: np.unique(cells[pi == k]) for k, kind in kinds.items() if kind in REMOVABLE}
+    walls = {k: np.unique(cells[pi == k]) for k, kind in kinds.items() if kind == "wall"}
+    cyls = {
+        j: np.unique(cells[(ci == j) & ~near_removable]) for j in range(len(ft.truth.cylinders))
+    }
+    mc = int(params["min_cells"])
+    return FrameTruthCells(
+        {k: v for k, v in removable.items() if len(v) >= mc},
+        {k: v for k, v in cyls.items() if len(v) >= mc},
+        {k: v for k, v in walls.items() if len(v) >= mc},
+        kinds,
+    )
+
+
+@dataclass
+class FrameOutcome:
+    """One frame judged on one published topic."""
+
+    index: int
+    passed: bool
+    removed: float | None = None  # share of removable-plane cells emptied of that plane
+    kept: float | None = None  # share of cylinder cells still holding that cylinder
+    wall_kept: float | None = None
+    points: int = 0
+    why: str = ""
+    per_plane: dict[str, float] = field(default_factory=dict)
+    nan_dropped: int = 0
+
+    def row(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"frame": self.index, "passed": self.passed, "points": self.points}
+        for k in ("removed", "kept", "wall_kept"):
+            v = getattr(self, k)
+            if v is not None:
+                out[k] = round(v, 4)
+        if self.per_plane:
+            out["removed_by_plane"] = {k: round(v, 4) for k, v in self.per_plane.items()}
+        if self.nan_dropped:
+            out["nan_points_ignored"] = self.nan_dropped
+        if self.why:
+            out["why"] = self.why
+        return out
+
+
+def _last_cloud(fr: FrameRun, topic: str) -> PublishedCloud | None:
+    clouds = [c for c in fr.clouds_on(topic) if c.cloud is not None]
+    return clouds[-1] if clouds else None
+
+
+def judge_frame(
+    ft: FrameTruth,
+    fr: FrameRun | None,
+    err: str | None,
+    topic: str,
+    cells: FrameTruthCells,
+    params: dict[str, Any],
+) -> FrameOutcome:
+    """Judge one frame's cloud on ``topic`` against the truth cells."""
+    if err is not None:
+        return FrameOutcome(ft.index, False, why=err)
+    assert fr is not None and ft.truth is not None
+    pc = _last_cloud(fr, topic)
+    if pc is None:
+        bad = [c for c in fr.clouds_on(topic) if c.cloud is None]
+        why = (
+            f"the cloud on {topic} could not be decoded ({bad[-1].problem})"
+            if bad
+            else f"nothing was published on {topic}"
+        )
+        return FrameOutcome(ft.index, False, why=why)
+    assert pc.cloud is not None
+    xyz = np.asarray(pc.cloud.xyz, dtype=np.float64).reshape(-1, 3)
+    fin = np.isfinite(xyz).all(axis=1)
+    xyz = xyz[fin]
+    out = FrameOutcome(ft.index, True, points=len(xyz), nan_dropped=int((~fin).sum()))
+    pi, ci = label_points(
+        xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
+    )
+    pcells = _cells(xyz, float(params["grid"])) if len(xyz) else np.zeros(0, dtype=np.int64)
+    k = int(params["kept_neighbourhood"])
+    reasons = []
+    if cells.removable:
+        total = left = 0
+        for p, tc in cells.removable.items():
+            still = np.isin(tc, pcells[pi == p])
+            total += len(tc)
+            left += int(still.sum())
+            out.per_plane[f"{cells.kinds[p]}#{p}"] = 1.0 - float(still.mean())
+        out.removed = 1.0 - left / total
+    if cells.cylinders:
+        total = kept = 0
+        for j, tc in cells.cylinders.items():
+            kept += int(np.isin(tc, _dilate(np.unique(pcells[ci == j]), k)).sum())
+            total += len(tc)
+        out.kept = kept / total
+    if cells.walls:
+        total = kept = 0
+        for w, tc in cells.walls.items():
+            kept += int(np.isin(tc, _dilate(np.unique(pcells[pi == w]), k)).sum())
+            total += len(tc)
+        out.wall_kept = kept / total
+    rf, kf, wf = (
+        float(params["removed_fraction"]),
+        float(params["kept_fraction"]),
+        float(params["wall_kept_fraction"]),
+    )
+    floor_ok = out.removed is None or out.removed >= rf
+    wall_ok = out.wall_kept is None or out.wall_kept >= wf
+    if not wall_ok and not floor_ok:
+        reasons.append(
+            f"removed the wall instead of the floor (wall {out.wall_kept:.0%} kept, need {wf:.0%}; "
+            f"floor/ceiling/table only {out.removed:.0%} removed, need {rf:.0%})"
+        )
+    else:
+        if not floor_ok:
+            reasons.append(
+                "floor/ceiling/table only "
+                + f"{out.removed:.0%} removed (need {rf:.0%}: "
+                + ", ".join(f"{n} {v:.0%}" for n, v in out.per_plane.items())
+                + ")"
+            )
+        if not wall_ok:
+            reasons.append(
+                f"removed the wall as well (wall {out.wall_kept:.0%} kept, need {wf:.0%})"
+            )
+    if out.kept is not None and out.kept < kf:
+        reasons.append(f"cylinders only {out.kept:.0%} kept (need {kf:.0%})")
+    out.passed = not reasons
+    out.why = "; ".join(reasons)
+    return out
+
+
+def _rank(topic: str, outcomes: list[FrameOutcome]) -> tuple[int, int, str]:
+    """Most frames passed first, then fewer points (the later stage), then the name."""
+    return (-sum(o.passed for o in outcomes), sum(o.points for o in outcomes), topic)
+
+
+def _topics(frames: list[FrameRun | None]) -> list[str]:
+    return sorted({c.topic for fr in frames if fr is not None for c in fr.clouds})
+
+
+def _probe_summary(
+    ctx: CheckContext, params: dict[str, Any]
+) -> tuple[str, dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
+    """Read the find_plane_ransac probe (evidence only)."""
+    pr = ctx.run.probes.get(PROBE_NAME)
+    if pr is None:
+        return "", {}, [], []
+    if not pr.ok:
+        why = pr.error.short() if pr.error else (pr.note or "the call failed")
+        return (
+            f"Called directly on a synthetic floor with a wall, {pr.method or 'find_plane_ransac'} failed: {why}.",
+            {"ok": False, "error": why},
+            [],
+            [],
+        )
+    pts, floor = plane_probe_input(int(params.get("seed", DEFAULT_SEED)))
+    reading = read_plane_return(pr.value, pts, floor)
+    det = reading.against(np.array([0.0, 1.0, 0.0]), -_FLOOR_Y, floor)
+    det["method"] = pr.method
+    interp = [
+        {"item": f"{pr.method} return value", "read_as": reading.convention, "notes": reading.notes}
+    ]
+    review = []
+    if not reading.readable:
+        review.append(
+            {"item": f"{pr.method} return value", "why": f"could not be read: {reading.convention}"}
+        )
+        return (
+            f"{pr.method} returned a value the grader could not read ({reading.convention}); a TA will look.",
+            det,
+            interp,
+            review,
+        )
+    if reading.found is False:
+        return (
+            f"Called directly on a synthetic floor at y = 0.30 with a wall, {pr.method} returned {reading.convention}: no plane.",
+            det,
+            interp,
+            review,
+        )
+    text = f"Called directly on a synthetic floor at y = 0.30 with a wall, {pr.method} returned {reading.convention}"
+    if "angle_error_deg" in det:
+        text += f"; the plane it found is {det['angle_error_deg']:.1f}° from the floor's"
+        if "d_error" in det:
+            text += f" and {det['d_error'] * 100:.1f} cm from it"
+    return text + " (information only: the score comes from the recordings).", det, interp, review
+
+
+@register("plane_removal")
+def plane_removal(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
+    """Score floor/ceiling/table removal with cylinders (and walls) kept, frame by frame.
+
+    Args:
+        ctx: The run and the truth.
+        params: ``removed_fraction``, ``kept_fraction``, ``grid``, ``wall_kept_fraction``,
+            ``box_min``/``box_max``, ``points`` (see :data:`DEFAULTS`).
+
+    Returns:
+        The result: points in proportion to the frames that pass.
+    """
+    params = {**DEFAULTS, **(params or {})}
+    max_score = float(params.get("points", 3.0))
+    name = "Floor, ceiling and table removed; cylinders kept; walls not taken for the floor"
+    rf, kf = float(params["removed_fraction"]), float(params["kept_fraction"])
+    lo, hi = box_of(params)
+    measured = (
+        f"Measured on every frame, on a {params['grid'] * 100:.0f} cm grid inside the box "
+        f"{lo.tolist()}..{hi.tolist()}: of the cells holding floor, ceiling or table points in the input, "
+        f"the share left with none of that plane's points in your published cloud (need at least {rf:.0%}), "
+        f"and of the cells holding cylinder points, the share still holding them (need at least {kf:.0%}); "
+        f"where a wall is in view at least {float(params['wall_kept_fraction']):.0%} of it must be kept. "
+        "Points are in proportion to the frames that pass."
+    )
+    probe_text, probe_details, interp, review = _probe_summary(ctx, params)
+    problem = run_problem(ctx.run)
+    if problem:
+        return CheckResult(
+            "plane_removal",
+            CATEGORY,
+            name,
+            0.0,
+            max_score,
+            f"{problem} {measured} Score 0.",
+            {"probe": probe_details},
+            review,
+            interp,
+        )
+    recs, notes = graded_recordings(ctx.truths)
+    per_rec: dict[str, Any] = {}
+    passed = total = 0
+    failed_lines: list[str] = []
+    topic_lines: list[str] = []
+    nan_total = 0
+    for rt in recs:
+        rec = ctx.run.recordings.get(rt.name)
+        pairs = [(ft, fr) for ft, fr in pair_frames(rec, rt) if ft.truth is not None]
+        skipped = len(rt.frames) - len(pairs)
+        cells = [truth_cells(ft, params) for ft, _ in pairs]
+        errs = [frame_error(fr, rec) for _, fr in pairs]
+        topics = _topics([fr for _, fr in pairs])
+        results: dict[str, list[FrameOutcome]] = {}
+        for t in topics:
+            results[t] = [
+                judge_frame(ft, fr, e, t, c, params)
+                for (ft, fr), e, c in zip(pairs, errs, cells, strict=True)
+            ]
+
+        if topics:
+            best = min(topics, key=lambda t, r=results: _rank(t, r[t]))
+            outcomes = results[best]
+            topic_lines.append(
+                f"{rt.name}: read {best} ({sum(o.passed for o in outcomes)}/{len(outcomes)} frames pass"
+                + (
+                    "; other topics: "
+                    + ", ".join(
+                        f"{t} {sum(o.passed for o in results[t])}" for t in topics if t != best
+                    )
+                    if len(topics) > 1
+                    else ""
+                )
+                + ")"
+            )
+        else:
+            best = None
+            outcomes = [
+                FrameOutcome(ft.index, False, why=e or "no point cloud was published")
+                for (ft, _), e in zip(pairs, errs, strict=True)
+            ]
+            topic_lines.append(f"{rt.name}: your node published no PointCloud2 at all")
+        passed += sum(o.passed for o in outcomes)
+        total += len(outcomes)
+        nan_total += sum(o.nan_dropped for o in outcomes)
+        for o in outcomes:
+            if not o.passed:
+                failed_lines.append(f"{rt.name} frame {o.index}: {o.why}")
+        per_rec[rt.name] = {
+            "topic": best,
+            "frames": [o.row() for o in outcomes],
+            "topics": {t: sum(o.passed for o in results[t]) for t in topics},
+        }
+        if skipped:
+            notes.append(f"{rt.name}: {skipped} frame(s) without truth skipped.")
+        if rec is None:
+            notes.append(f"{rt.name}: the node was never run on this recording.")
+    details = {
+        "recordings": per_rec,
+        "probe": probe_details,
+        "passed_frames": passed,
+        "frames": total,
+    }
+    interp.append(
+        {
+            "item": "which published cloud is the cloud after plane removal",
+            "read_as": "per recording, the PointCloud2 topic that passes the most frames (ties: fewer points)",
+        }
+    )
+    if total == 0:
+        review.append({"item": "plane_removal", "why": "no graded frame had truth"})
+        text = " ".join(
+            [measured, *notes, "No frame with truth to judge: score 0 (a TA will look)."]
+        )
+        return CheckResult(
+            "plane_removal", CATEGORY, name, 0.0, max_score, text, details, review, interp
+        )
+    score = round(max_score * passed / total, 4)
+    lines = [
+        measured,
+        "Topics read: " + "; ".join(topic_lines) + ".",
+        f"{passed} of {total} frames pass: {score:g} of {max_score:g} points.",
+    ]
+    if failed_lines:
+        shown = failed_lines[:12]
+        more = f" (and {len(failed_lines) - 12} more)" if len(failed_lines) > 12 else ""
+        lines.append("Frames that failed: " + "; ".join(shown) + more + ".")
+    if nan_total:
+        lines.append(f"{nan_total} NaN/infinite published points were ignored.")
+    lines.extend(notes)
+    if probe_text:
+        lines.append(probe_text)
+    return CheckResult(
+        "plane_removal", CATEGORY, name, score, max_score, "\n".join(lines), details, review, interp
+    )

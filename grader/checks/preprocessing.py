@@ -1,0 +1,395 @@
+"""Data preprocessing: the box filter, the voxel grid, and keeping up at 0.5x playback."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from grader.checks.base import CheckContext, CheckResult, register
+from grader.checks.common import (
+    SKELETON_BOX,
+    SKELETON_VOXEL,
+    cloud_topics,
+    config_box,
+    config_voxel,
+    finite_points,
+    in_box,
+    latest_cloud,
+    not_run_reason,
+    points_from_return,
+    row_keys,
+)
+from grader.checks.timing import simulate_playback
+from grader.evidence import ProbeSpec
+
+BOX_METHODS = ["box_filter", "passthrough_filter", "pass_through_filter", "crop_box", "box_crop",
+               "filter_box", "apply_box_filter", "passthrough"]
+VOXEL_METHODS = ["downsample", "voxel_downsample", "voxel_grid", "voxel_filter",
+                 "downsample_voxel", "voxel_grid_filter", "voxelize"]
+
+# Probe inputs avoid points near the skeleton's box faces, so inclusive and exclusive bounds
+# select the same points.
+_PROBE_N = 4000
+
+
+def _probe_points(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform([-2.0, -1.5, -0.5], [2.0, 1.5, 3.5], size=(_PROBE_N, 3))
+    lo, hi = SKELETON_BOX
+    near = np.any((np.abs(pts - lo) < 0.01) | (np.abs(pts - hi) < 0.01), axis=1)
+    pts[near] += 0.02
+    colors = rng.uniform(0.0, 1.0, size=(_PROBE_N, 3))
+    return pts.astype(np.float32), colors
+
+
+def _voxel_points(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed + 1)
+    # A dense patch inside the skeleton's box, so a box filter inside downsample keeps it all.
+    pts = rng.uniform([-0.3, -0.2, 0.8], [0.3, 0.2, 1.4], size=(6000, 3))
+    colors = rng.uniform(0.0, 1.0, size=(6000, 3))
+    return pts.astype(np.float32), colors
+
+
+def preprocessing_probes(seed: int) -> list[ProbeSpec]:
+    """Method-level calls: ``box_filter(pts, colors)`` and ``downsample(pts, colors)``."""
+    bp, bc = _probe_points(seed)
+    vp, vc = _voxel_points(seed)
+    return [
+        ProbeSpec("box_filter", BOX_METHODS, [bp, bc], seed=seed),
+        ProbeSpec("downsample", VOXEL_METHODS, [vp, vc], seed=seed),
+    ]
+
+
+# -- box filter ------------------------------------------------------------------------------
+
+
+def _box_from_config(ctx: CheckContext) -> tuple[np.ndarray, np.ndarray, str]:
+    got = config_box(ctx.run.config)
+    if got is not None:
+        return got
+    lo, hi = SKELETON_BOX
+    return lo, hi, "the skeleton's default box (your configuration did not show one)"
+
+
+def _selection_match(sel: np.ndarray, pts: np.ndarray, expect: np.ndarray) -> tuple[bool, str]:
+    """Does a returned selection equal the expected subset of ``pts``?"""
+    if sel.dtype == bool:
+        got = sel
+    elif np.issubdtype(sel.dtype, np.integer):
+        got = np.zeros(len(pts), bool)
+        got[sel.astype(np.int64)] = True
+    else:
+        keys = row_keys(sel)
+        got = np.isin(row_keys(pts), keys)
+        extra = len(sel) - int(got.sum())
+        if extra > 0:
+            return False, f"{extra} returned points are not input points"
+    missing = int((expect & ~got).sum())
+    wrong = int((got & ~expect).sum())
+    if missing == 0 and wrong == 0:
+        return True, f"all {int(expect.sum())} points inside the box kept, none outside"
+    return False, f"{missing} points inside the box dropped, {wrong} points outside it kept"
+
+
+@register("box_filter")
+def check_box_filter(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
+    """Box filter: the box-stage cloud holds exactly the input points inside the configured box."""
+    res = CheckResult("box_filter", "preprocessing", "Box filter", 0.0, 1.0, "")
+    why = not_run_reason(ctx.run)
+    lo, hi, box_src = _box_from_config(ctx)
+    res.details["box"] = {"min": lo.tolist(), "max": hi.tolist(), "read_from": box_src}
+    res.interpretations.append({"item": "box", "how": f"read from {box_src}"})
+    scene_ok, scene_lines, per_topic = _box_scene(ctx, lo, hi)
+    res.details["scene"] = per_topic
+    probe_ok, probe_line = _box_probe(ctx, lo, hi, res)
+    res.details["probe"] = probe_line
+    if scene_ok or probe_ok:
+        res.score = 1.0
+    lines = [f"Box used: min {np.round(lo, 3).tolist()} max {np.round(hi, 3).tolist()} "
+             f"({box_src})."]
+    if why:
+        lines.append(f"Not measured on recordings: {why}.")
+    lines += scene_lines
+    lines.append(probe_line)
+    lines.append("Full point: the box-filtered cloud (published, or returned by box_filter) holds "
+                 "exactly the input points inside your box." if res.score else
+                 "No point: neither a published cloud nor box_filter() returned exactly the input "
+                 "points inside your box. Publish the box stage (e.g. pipeline/stage0_box) before "
+                 "downsampling, or keep box_filter(pts, colors) returning (pts, colors).")
+    res.output = "\n".join(lines)
+    return res
+
+
+def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
+    per_topic: dict[str, dict[str, Any]] = {}
+    for name, truth in ctx.truths.items():
+        rec = ctx.run.recordings.get(name)
+        if rec is None:
+            continue
+        inputs = {f.index: f for f in truth.frames}
+        for fr in rec.frames:
+            src = inputs.get(fr.index)
+            if src is None:
+                continue
+            pts = finite_points(src.cloud.xyz)
+            keys = None
+            for topic in {c.topic for c in fr.clouds}:
+                pc = latest_cloud(fr, topic)
+                if pc is None or pc.cloud is None:
+                    continue
+                q = finite_points(pc.cloud.xyz)
+                if len(q) == 0:
+                    continue
+                if keys is None:
+                    keys = row_keys(pts)
+                is_input = np.isin(row_keys(q), keys)
+                stats = per_topic.setdefault(topic, {"frames": 0, "exact": 0, "selection": 0})
+                stats["frames"] += 1
+                if is_input.mean() < 0.999:
+                    continue  # not a selection of input points (e.g. voxel averages)
+                stats["selection"] += 1
+                expect = in_box(pts, lo, hi)
+                ok, _ = _selection_match(q, pts, expect)
+                if not ok:
+                    # A tolerance of one point in a thousand absorbs points exactly on a face.
+                    inside = int(np.isin(row_keys(pts[expect]), row_keys(q)).sum())
+                    ok = (abs(len(q) - int(expect.sum())) <= max(1, 0.001 * len(q))
+                          and inside >= 0.999 * int(expect.sum()))
+                stats["exact"] += int(ok)
+    lines = []
+    passed = False
+    for topic, st in sorted(per_topic.items()):
+        if st["selection"] == 0:
+            continue
+        frac = st["exact"] / max(st["selection"], 1)
+        lines.append(f"Topic {topic}: a selection of input points on {st['selection']} frames; "
+                     f"exactly the points inside the box on {st['exact']}.")
+        if st["selection"] and frac >= 0.9:
+            passed = True
+    if not lines:
+        topics = cloud_topics(ctx.run)
+        lines.append("No published cloud was a plain selection of the input points"
+                     + (f" (topics seen: {', '.join(topics)})" if topics else
+                        " (no PointCloud2 was published)") + ".")
+    return passed, lines, per_topic
+
+
+def _box_probe(ctx: CheckContext, lo, hi, res: CheckResult) -> tuple[bool, str]:
+    probe = ctx.run.probes.get("box_filter")
+    if probe is None:
+        return False, "box_filter() was not called (no such method found)."
+    if not probe.ok:
+        err = probe.error.short() if probe.error else "unknown error"
+        return False, f"{probe.method}() raised: {err}"
+    pts, _ = _probe_points(ctx_seed(ctx))
+    sel, how = points_from_return(probe.value, len(pts))
+    res.interpretations.append({"item": probe.method, "how": how})
+    if sel is None:
+        res.review.append({"item": probe.method, "why": f"returned value could not be read: {how}"})
+        return False, f"{probe.method}() returned something unreadable ({how}); sent to the TA."
+    ok, detail = _selection_match(sel, pts, in_box(pts, lo, hi))
+    return ok, f"{probe.method}(pts, colors) on {len(pts)} test points: {detail} (read {how})."
+
+
+def ctx_seed(ctx: CheckContext) -> int:
+    """The probe seed (the rubric's seed, carried on the context)."""
+    return int(ctx.seed)
+
+
+# -- voxel grid ------------------------------------------------------------------------------
+
+
+def _voxel_fit(q: np.ndarray, source: np.ndarray, v: float) -> tuple[float, float, str]:
+    """(count ratio error, fraction of outputs inside an occupied voxel, grid origin used)."""
+    best = (np.inf, 0.0, "")
+    for origin_name, origin in (("0", np.zeros(3)), ("min", source.min(axis=0)),
+                                ("half", np.full(3, v / 2))):
+        occ = np.unique(np.floor((source - origin) / v).astype(np.int64), axis=0)
+        if len(occ) == 0:
+            continue
+        err = abs(len(q) - len(occ)) / len(occ)
+        qv = np.floor((q - origin) / v).astype(np.int64)
+        occ_keys = occ.view(np.dtype((np.void, 24))).reshape(-1)
+        q_keys = np.ascontiguousarray(qv).view(np.dtype((np.void, 24))).reshape(-1)
+        inside = float(np.isin(q_keys, occ_keys).mean()) if len(q) else 0.0
+        if (err, -inside) < (best[0], -best[1]):
+            best = (err, inside, origin_name)
+    return best
+
+
+@register("voxel_grid")
+def check_voxel_grid(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
+    """Voxel grid: one point per occupied voxel of the configured size, each inside its voxel."""
+    tol = float(params.get("count_tolerance", 0.02))
+    res = CheckResult("voxel_grid", "preprocessing", "Voxel downsampling", 0.0, 1.0, "")
+    got = config_voxel(ctx.run.config)
+    sizes: list[float]
+    if got:
+        sizes, src = [got[0]], got[1]
+    else:
+        sizes, src = [0.01, 0.015, SKELETON_VOXEL, 0.025, 0.03, 0.04, 0.05], "inferred"
+    res.interpretations.append({"item": "voxel size", "how": f"{sizes[0] if got else 'tried ' + str(sizes)} ({src})"})
+    lines = []
+    scene_ok, scene = _voxel_scene(ctx, sizes, tol)
+    res.details["scene"] = scene
+    for topic, st in sorted(scene.items()):
+        lines.append(f"Topic {topic}: {st['pass']} of {st['frames']} frames have one point per "
+                     f"occupied {st['size']} m voxel (within {tol:.0%}), each inside its voxel.")
+    probe_ok, probe_line = _voxel_probe(ctx, sizes, tol, res)
+    lines.append(probe_line)
+    if scene_ok or probe_ok:
+        res.score = 1.0
+    why = not_run_reason(ctx.run)
+    if why:
+        lines.insert(0, f"Not measured on recordings: {why}.")
+    lines.append("Full point." if res.score else
+                 "No point: no published cloud or downsample() result had one point per occupied "
+                 "voxel. Hint: key each point by np.floor(p / voxel_size), np.unique(..., "
+                 "return_inverse=True), then average points and colours per key.")
+    res.output = "\n".join(lines)
+    return res
+
+
+def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
+    """Compare each published cloud with the voxels of the box stage it came from."""
+    lo, hi, _ = _box_from_config(ctx)
+    out: dict[str, dict[str, Any]] = {}
+    for name, truth in ctx.truths.items():
+        rec = ctx.run.recordings.get(name)
+        if rec is None:
+            continue
+        inputs = {f.index: f for f in truth.frames}
+        for fr in rec.frames:
+            src = inputs.get(fr.index)
+            if src is None:
+                continue
+            pts = finite_points(src.cloud.xyz)
+            boxed = pts[in_box(pts, lo, hi)].astype(np.float64)
+            if len(boxed) == 0:
+                continue
+            for topic in {c.topic for c in fr.clouds}:
+                pc = latest_cloud(fr, topic)
+                if pc is None or pc.cloud is None:
+                    continue
+                q = finite_points(pc.cloud.xyz).astype(np.float64)
+                if len(q) == 0 or len(q) >= 0.9 * len(boxed):
+                    continue  # not downsampled
+                best = min(((_voxel_fit(q, boxed, v), v) for v in sizes), key=lambda t: t[0][0])
+                (err, inside, origin), v = best
+                st = out.setdefault(topic, {"frames": 0, "pass": 0, "size": v, "origin": origin,
+                                            "worst_count_error": 0.0})
+                st["frames"] += 1
+                st["worst_count_error"] = round(max(st["worst_count_error"], float(err)), 4)
+                st["pass"] += int(err <= tol and inside >= 0.98)
+    ok = any(st["frames"] and st["pass"] / st["frames"] >= 0.9 for st in out.values())
+    return ok, out
+
+
+def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckResult):
+    probe = ctx.run.probes.get("downsample")
+    if probe is None:
+        return False, "downsample() was not called (no such method found)."
+    if not probe.ok:
+        return False, f"{probe.method}() raised: {probe.error.short() if probe.error else '?'}"
+    pts, _ = _voxel_points(ctx_seed(ctx))
+    sel, how = points_from_return(probe.value, len(pts))
+    if sel is None or sel.dtype == bool or np.issubdtype(sel.dtype, np.integer):
+        res.review.append({"item": probe.method, "why": f"returned value read as: {how}"})
+        return False, f"{probe.method}() returned no (M, 3) points ({how})."
+    res.interpretations.append({"item": probe.method, "how": how})
+    (err, inside, origin), v = min(((_voxel_fit(sel.astype(np.float64), pts.astype(np.float64), v), v)
+                                    for v in sizes), key=lambda t: t[0][0])
+    ok = err <= tol and inside >= 0.98
+    return ok, (f"{probe.method}(pts, colors) on {len(pts)} test points: {len(sel)} points out; "
+                f"count off by {err:.1%} from the occupied {v} m voxels (grid origin {origin}), "
+                f"{inside:.0%} inside an occupied voxel.")
+
+
+# -- lag at 0.5x -----------------------------------------------------------------------------
+
+
+@register("lag")
+def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
+    """No significant lag: simulated keep-last playback at the rubric's rate."""
+    full = float(params.get("full_fraction", 0.9))
+    half = float(params.get("half_fraction", 0.5))
+    timing = dict(ctx.timing_params or {})
+    rate = float(timing.get("rate", 0.5))
+    depth_default = int(timing.get("queue_depth", 10))
+    nominal = float(timing.get("reference_nominal_seconds", 0.15))
+    sim_seconds = float(timing.get("simulate_seconds", 60.0))
+    res = CheckResult("lag", "preprocessing", "No significant lag at 0.5x playback", 0.0, 1.0, "")
+    rec = ctx.run.recordings.get(ctx.timing_recording or "")
+    why = not_run_reason(ctx.run)
+    if rec is None or not rec.frames or why:
+        res.output = ("Not measured: " + (why or "the node never processed a timing frame") + ".")
+        return res
+    depth = depth_default
+    for sub in ctx.run.subscriptions:
+        if "PointCloud2" in str(sub.get("type", "")) and sub.get("depth"):
+            depth = int(sub["depth"])
+            break
+    durations = [f.seconds for f in rec.frames]
+    stamps = list(ctx.timing_stamps[: len(durations)]) or [int(i * 5e8) for i in range(len(durations))]
+    stretch, ref_median = 1.0, None
+    if ctx.reference_timing is not None and ctx.reference_timing.frames:
+        ref_median = float(np.median([f.seconds for f in ctx.reference_timing.frames]))
+        stretch = max(1.0, ref_median / nominal)
+    scaled = [d / stretch for d in durations]
+    sim = simulate_playback(stamps, scaled, rate=rate, depth=depth, seconds=sim_seconds)
+    res.details = {
+        "durations": durations,
+        "reference_durations": [f.seconds for f in ctx.reference_timing.frames]
+        if ctx.reference_timing else None,
+        "stamps": stamps,
+        "rate": rate,
+        "period": sim.period,
+        "depth": depth,
+        "stretch": stretch,
+        "simulation": sim.to_dict(),
+    }
+    if ctx.reference_timing is not None and ctx.reference_timing.frames:
+        ref_sim = simulate_playback(stamps, [f.seconds / stretch for f in ctx.reference_timing.frames],
+                                    rate=rate, depth=depth, seconds=sim_seconds)
+        res.details["reference_simulation"] = ref_sim.to_dict()
+    # Speed only counts for a node that does the work: one that publishes nothing derived from
+    # the cloud (the bare skeleton) is fast because it does nothing.
+    worked = any(
+        any(c.cloud is not None and c.width * c.height > 0 for c in f.clouds)
+        or any(m.type == 3 and m.action == 0 for m in f.markers)
+        for f in rec.frames
+    )
+    res.details["did_work"] = worked
+    if not worked:
+        pass
+    elif sim.processed_fraction >= full and not sim.backlog_grows:
+        res.score = 1.0
+    elif sim.processed_fraction >= half:
+        res.score = 0.5
+    med = float(np.median(durations))
+    lines = [
+        f"Your callback took a median {med * 1000:.0f} ms per full-resolution frame "
+        f"(max {max(durations) * 1000:.0f} ms) on {len(durations)} frames.",
+        f"At --rate {rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
+        f"{depth}, replaying for {sim_seconds:.0f} s your node processes "
+        f"{sim.processed_fraction:.0%} of the clouds"
+        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."),
+    ]
+    if ref_median is not None:
+        lines.append(f"The reference took a median {ref_median * 1000:.0f} ms on the same frames "
+                     f"in this run" + (f"; the machine is slow, so times were scaled by 1/{stretch:.2f}."
+                                      if stretch > 1 else "."))
+    else:
+        lines.append("No reference timing here: the plain 0.5x budget is used.")
+    lines.append(f"Full point at ≥ {full:.0%} processed with a flat backlog, half at ≥ {half:.0%}.")
+    if not worked:
+        lines.append("No point: on the timing frames your node published no stage cloud and no "
+                     "cylinder marker, so there was no processing to time.")
+    errors = [f for f in rec.frames if not f.ok]
+    if errors:
+        lines.append(f"{len(errors)} timing frames ended in an error: {errors[0].error.short() if errors[0].error else ''}")
+    if len(rec.frames) < rec.frames_total:
+        lines.append(f"Only {len(rec.frames)} of {rec.frames_total} timing frames finished.")
+    res.output = "\n".join(lines)
+    return res

@@ -1,0 +1,486 @@
+"""The grading steps in order: intake, scan, recordings, sandboxed runs, checks, deductions."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from grader.checks.base import REGISTRY, CheckContext, CheckResult
+from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
+from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
+from grader.results import DeductionResult
+
+if TYPE_CHECKING:
+    from grader.progress import Progress
+    from grader.run import GradeOptions
+
+SOURCE_CAP = 400_000  # characters of student source kept for the report
+
+
+@dataclass
+class GradedRecording:
+    """A recording ready to grade: the parent's truth and the worker's input frames."""
+
+    truth: RecordingTruth
+    frames_dir: Path
+
+
+def _frame_root(opts: GradeOptions) -> Path:
+    root = opts.frame_cache or (cache_dir() / "frames")
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def recording_paths(opts: GradeOptions) -> list[tuple[str, Path, Path | None]]:
+    """The recordings to grade on: ``(name, path, truth_path)``.
+
+    ``--bags DIR`` takes every recording in DIR that has truth; otherwise the rubric's list
+    from the bundled recordings.
+    """
+    from grader.recordings.catalog import find_recordings
+
+    if opts.bags is not None:
+        found = find_recordings(opts.bags)
+        return [(r.name, r.path, r.truth_path) for r in found if r.truth_path is not None]
+    by_name = {r.name: r for r in find_recordings(recordings_dir())}
+    out = []
+    for name in opts.rubric.recordings:
+        if name in by_name:
+            r = by_name[name]
+            out.append((r.name, r.path, r.truth_path))
+    return out
+
+
+def load_recording(
+    name: str, path: Path, truth_path: Path | None, topic: str, frame_root: Path
+) -> GradedRecording:
+    """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs."""
+    from grader.recordings.cloud import decode_cloud
+    from grader.recordings.framecache import cached_frames
+    from grader.recordings.labels import label_points
+    from grader.recordings.reader import read_clouds
+    from grader.recordings.truth import load_truth
+
+    truth = load_truth(truth_path) if truth_path else None
+    by_stamp = truth.by_stamp() if truth else {}
+    frames = []
+    for msg in read_clouds(path, topic):
+        cloud = decode_cloud(msg)
+        tf = by_stamp.get(msg.stamp_ns)
+        plane_idx = cyl_idx = None
+        if tf is not None:
+            plane_idx, cyl_idx = label_points(cloud.xyz, tf)
+        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
+    frames_dir = cached_frames(path, frame_root, topic)
+    return GradedRecording(RecordingTruth(name, str(path), frames), frames_dir)
+
+
+def _student_source(root: Path, rel: str) -> str:
+    try:
+        return (root / rel).read_text(encoding="utf-8", errors="replace")[:SOURCE_CAP]
+    except OSError:
+        return ""
+
+
+class Pipeline:
+    """One submission's grading, step by step (state kept for the report)."""
+
+    def __init__(self, opts: GradeOptions, tmp: Path, progress: Progress, meta: dict[str, Any]):
+        self.opts = opts
+        self.tmp = tmp
+        self.progress = progress
+        self.meta = meta
+        self.rubric = opts.rubric
+        self.evidence: RunEvidence | None = None
+        self.reference_evidence: RunEvidence | None = None
+        self.workspace = None
+        self.located = None
+        self.scan_report: dict[str, Any] = {}
+        self.recordings: dict[str, GradedRecording] = {}
+        self.timing_name: str | None = None
+        self.timing_stamps: list[int] = []
+        self.sources: dict[str, str] = {}
+        self.seconds: dict[str, float] = {}
+        self.intake_error: str | None = None
+        self.notes: list[str] = []
+        self.checks: list[CheckResult] = []
+
+    # -- steps -------------------------------------------------------------------------------
+
+    def _timed(self, key: str, t0: float) -> None:
+        self.seconds[key] = round(self.seconds.get(key, 0.0) + time.monotonic() - t0, 4)
+
+    def intake(self) -> bool:
+        from grader.intake import IntakeError, open_submission
+        from grader.intake.locate import locate
+
+        t0 = time.monotonic()
+        self.progress.step("intake", str(self.opts.submission))
+        try:
+            self.workspace = open_submission(
+                self.opts.submission, self.tmp / "ws", commit=self.opts.commit
+            )
+        except IntakeError as exc:
+            self.intake_error = str(exc)
+            return False
+        finally:
+            self._timed("intake", t0)
+        self.meta["submission_sha256"] = self.workspace.sha256
+        self.located = locate(self.workspace)
+        self.meta["graded_file"] = self.located.graded_file
+        return True
+
+    def scan(self) -> None:
+        from grader.scan.engine import scan_paths
+        from grader.scan.imports import local_import_closure, split_by_closure
+
+        t0 = time.monotonic()
+        self.progress.step("scan", "banned libraries")
+        ws = self.workspace
+        report = scan_paths(ws.root, None, self.rubric.scan_rules)
+        doc = report.to_dict()
+        closure: list[str] = []
+        if self.located and self.located.graded_file:
+            entry = ws.root / self.located.graded_file
+            files = local_import_closure(ws.root, entry, list(self.located.import_roots))
+            closure = sorted(
+                Path(f).resolve().relative_to(ws.root.resolve()).as_posix() for f in files
+            )
+            deducted, review = split_by_closure(report, files)
+        else:
+            deducted, review = [], list(report.findings)
+        doc["closure"] = closure
+        doc["deducted"] = [f.to_dict() if hasattr(f, "to_dict") else f for f in deducted]
+        doc["review_findings"] = [f.to_dict() if hasattr(f, "to_dict") else f for f in review]
+        self.scan_report = doc
+        for rel in closure or ([self.located.graded_file] if self.located else []):
+            if rel:
+                self.sources[rel] = _student_source(ws.root, rel)
+        for f in doc.get("findings", []) + doc.get("syntax_errors", []):
+            rel = f.get("file")
+            if rel and rel not in self.sources:
+                self.sources[rel] = _student_source(ws.root, rel)
+        self._timed("scan", t0)
+
+    def load_recordings(self) -> None:
+        t0 = time.monotonic()
+        root = _frame_root(self.opts)
+        for name, path, truth_path in recording_paths(self.opts):
+            self.progress.step("decode", name)
+            self.recordings[name] = load_recording(name, path, truth_path, self.rubric.topic, root)
+        self._timed("decode", t0)
+
+    def timing_frames(self) -> Path | None:
+        from grader.recordings.framecache import cached_frames
+        from grader.recordings.generate import ensure_full
+        from grader.recordings.reader import read_clouds
+
+        timing = self.rubric.timing
+        name = timing.get("recording")
+        if not name:
+            return None
+        t0 = time.monotonic()
+        self.progress.step("timing", f"full-resolution {name}")
+        path = ensure_full(name)
+        nframes = int(timing.get("frames", 8))
+        frames_dir = cached_frames(path, _frame_root(self.opts), self.rubric.topic)
+        stamps = []
+        for msg in read_clouds(path, self.rubric.topic):
+            stamps.append(msg.stamp_ns)
+            if len(stamps) >= nframes:
+                break
+        self.timing_name = f"timing:{name}"
+        self.timing_stamps = stamps
+        self._timed("decode", t0)
+        return frames_dir
+
+    def _forbidden(self) -> list[Path]:
+        root = data_root()
+        paths = [root / "rubrics", root / "reference", root / "fixtures", root / "tests",
+                 cache_dir() / "full", cache_dir() / "truth", self.opts.out.resolve()]
+        if self.opts.bags:
+            paths.append(self.opts.bags.resolve())
+        paths += list(self.opts.forbidden_extra)
+        return [p.resolve() for p in paths]
+
+    def _limits(self):
+        from grader.sandbox.runner import Limits
+
+        lim = self.rubric.limits
+        return Limits(
+            submission_seconds=float(lim.get("submission_seconds", 600)),
+            callback_seconds=float(lim.get("callback_seconds", 20)),
+            memory_mb=int(lim.get("memory_mb", 3072)),
+            open_files=int(lim.get("open_files", 256)),
+            max_restarts=int(lim.get("max_restarts", 3)),
+            output_mb=int(lim.get("output_mb", 256)),
+        )
+
+    def _frame_tasks(self, timing_dir: Path | None, include_recordings: bool = True):
+        from grader.sandbox.runner import FrameTask
+
+        rate = float(self.rubric.timing.get("rate", 0.5))
+        tasks = []
+        if include_recordings:
+            for name, rec in self.recordings.items():
+                tasks.append(FrameTask(name=name, frames_dir=rec.frames_dir, rate=rate))
+        if timing_dir is not None and self.timing_name:
+            tasks.append(
+                FrameTask(name=self.timing_name, frames_dir=timing_dir,
+                          max_frames=len(self.timing_stamps), rate=rate)
+            )
+        return tasks
+
+    def probes(self) -> list[ProbeSpec]:
+        from grader.checks import labeling, planes, preprocessing
+
+        seed = self.rubric.seed
+        specs: list[ProbeSpec] = []
+        for mod, fn in ((preprocessing, "preprocessing_probes"), (planes, "plane_probes"),
+                        (labeling, "hsv_probes")):
+            build = getattr(mod, fn, None)
+            if build is not None:
+                specs.extend(build(seed))
+        return specs
+
+    def run_student(self, timing_dir: Path | None) -> None:
+        from grader.sandbox.runner import SandboxJob, run_job
+        from grader.scan.rules import load_rules
+
+        t0 = time.monotonic()
+        loc = self.located
+        banned = load_rules(self.rubric.scan_rules).banned_modules
+        job = SandboxJob(
+            workspace=self.workspace.root,
+            module_file=loc.graded_file,
+            module_name=loc.module_name,
+            import_roots=list(loc.import_roots),
+            node_class=loc.node_class,
+            pipeline_class=loc.pipeline_class,
+            pipeline_module=getattr(loc, "pipeline_module", None),
+            frame_tasks=self._frame_tasks(timing_dir),
+            probes=self.probes(),
+            seed=self.rubric.seed,
+            limits=self._limits(),
+            banned_modules=list(banned),
+            forbidden_paths=self._forbidden(),
+        )
+        self.progress.step("run", f"{loc.graded_file} on {len(job.frame_tasks)} recordings")
+        self.evidence = run_job(job, progress=self.progress.frame)
+        self._timed("student", t0)
+
+    def run_reference(self, timing_dir: Path | None) -> None:
+        from grader.sandbox.runner import SandboxJob, run_job
+
+        if timing_dir is None or not self.opts.use_reference:
+            return
+        ref = reference_dir() / "cylinder_node.py"
+        if not ref.is_file():
+            self.notes.append("No reference solution here: timing uses the plain 0.5x budget.")
+            return
+        t0 = time.monotonic()
+        ws = self.tmp / "reference"
+        ws.mkdir()
+        shutil.copy2(ref, ws / "cylinder_node.py")
+        job = SandboxJob(
+            workspace=ws,
+            module_file="cylinder_node.py",
+            module_name="cylinder_node",
+            import_roots=[ws],
+            node_class="CylinderProcessorNode",
+            pipeline_class="CylinderPipeline",
+            pipeline_module=None,
+            frame_tasks=self._frame_tasks(timing_dir, include_recordings=False),
+            probes=[],
+            seed=self.rubric.seed,
+            limits=self._limits(),
+            banned_modules=[],
+            forbidden_paths=self._forbidden(),
+        )
+        self.progress.step("reference", "timing the reference on the same frames")
+        self.reference_evidence = run_job(job)
+        self._timed("reference", t0)
+
+    def run_checks(self) -> list[CheckResult]:
+        t0 = time.monotonic()
+        ref_timing = None
+        if self.reference_evidence is not None and self.timing_name:
+            ref_timing = self.reference_evidence.recordings.get(self.timing_name)
+        ctx = CheckContext(
+            run=self.evidence or RunEvidence(),
+            truths={n: r.truth for n, r in self.recordings.items()},
+            scan=self.scan_report,
+            reference_timing=ref_timing,
+            timing_recording=self.timing_name,
+            timing_stamps=self.timing_stamps,
+            public_only=self.opts.public_only,
+            seed=self.rubric.seed,
+            timing_params=dict(self.rubric.timing),
+        )
+        results = []
+        for spec in self.rubric.checks(self.opts.public_only):
+            fn = REGISTRY.get(spec.id)
+            if fn is None:
+                raise KeyError(f"rubric check {spec.id!r} has no implementation")
+            self.progress.step("check", spec.name)
+            res = fn(ctx, dict(spec.params))
+            res.id, res.category, res.max_score = spec.id, spec.category, spec.points
+            res.name = spec.name
+            res.score = float(min(max(res.score, 0.0), spec.points))
+            results.append(res)
+        self._timed("checks", t0)
+        return results
+
+    def deductions(self) -> list[DeductionResult]:
+        ded = self.rubric.deduction("banned_libraries")
+        if ded is None or ded.points is None:
+            return []
+        evidence = []
+        for f in self.scan_report.get("deducted", []):
+            evidence.append({"file": f.get("file"), "line": f.get("line"), "column": f.get("column"),
+                             "text": f.get("text"), "rule": f.get("rule_id"),
+                             "source": "static scan", "message": f.get("message")})
+        if self.evidence is not None:
+            for g in self.evidence.guards:
+                if g.what == "import-banned":
+                    evidence.append({"file": g.file, "line": g.line, "text": g.detail,
+                                     "rule": "runtime-import", "source": "run-time guard",
+                                     "message": f"imported at run time: {g.detail}"})
+        if not evidence:
+            return []
+        mods = sorted({str(e.get("text")) for e in evidence})[:5]
+        reason = "Banned library used: " + "; ".join(mods)
+        return [DeductionResult(ded.id, float(ded.points), reason, evidence)]
+
+    def review_items(self, checks: list[CheckResult]) -> list[dict[str, Any]]:
+        items: list[dict[str, Any]] = []
+        for f in self.scan_report.get("review_findings", []):
+            items.append({"item": f"{f.get('file')}:{f.get('line')}", "kind": "scan",
+                          "why": f"{f.get('message')} — {f.get('text')}"})
+        for res in checks:
+            for r in res.review:
+                items.append({"kind": res.id, **r})
+        if self.evidence is not None:
+            for g in self.evidence.guards:
+                if g.what != "import-banned":
+                    where = f"{g.file}:{g.line}" if g.file else "run"
+                    items.append({"item": where, "kind": f"guard:{g.what}",
+                                  "why": f"{'blocked' if g.blocked else 'observed'}: {g.detail}"})
+        for n in self.notes:
+            items.append({"item": "grader", "kind": "note", "why": n})
+        return items
+
+    # -- the whole run -----------------------------------------------------------------------
+
+    def run(self) -> tuple[list[CheckResult], list[DeductionResult], list[dict], str]:
+        if not self.intake():
+            checks = _zero(self.rubric, self.opts.public_only, self.intake_error or "intake failed")
+            self.checks = checks
+            return checks, [], [{"item": "submission", "why": self.intake_error}], (
+                f"The submission could not be opened: {self.intake_error}"
+            )
+        self.scan()
+        if not self.located.graded_file:
+            why = self.located.nothing_gradable or "nothing gradable was found"
+            checks = _zero(self.rubric, self.opts.public_only, why)
+            deductions = self.deductions()
+            self.checks = checks
+            return checks, deductions, self.review_items(checks), f"Nothing to grade: {why}"
+        self.load_recordings()
+        timing_dir = self.timing_frames()
+        self.run_student(timing_dir)
+        self.run_reference(timing_dir)
+        checks = self.run_checks()
+        deductions = self.deductions()
+        self.checks = checks
+        return checks, deductions, self.review_items(checks), self._output(checks, deductions)
+
+    def _output(self, checks: list[CheckResult], deductions: list[DeductionResult]) -> str:
+        lines = []
+        run = self.evidence
+        if run is not None:
+            if not run.imported and run.import_error:
+                lines.append(f"Your node could not be imported: {run.import_error.short()}")
+            elif not run.constructed and run.construct_error:
+                lines.append(f"Your node could not be constructed: {run.construct_error.short()}")
+            total = sum(len(r.frames) for r in run.recordings.values())
+            ok = sum(1 for r in run.recordings.values() for f in r.frames if f.ok)
+            lines.append(f"Your node processed {ok} of {total} frames without an error.")
+            if run.stopped:
+                lines.append(f"The run was stopped: {run.stopped.short()}")
+        for res in checks:
+            lines.append(f"{res.name}: {res.score:g}/{res.max_score:g}")
+        for d in deductions:
+            lines.append(f"Deduction {d.id}: {d.points:g} ({d.reason})")
+        if self.opts.public_only:
+            lines.append("This self-check runs the public checks only; the real grade runs more.")
+        return "\n".join(lines)
+
+    def extra_meta(self) -> dict[str, Any]:
+        meta: dict[str, Any] = {"seconds": self.seconds}
+        if self.workspace is not None:
+            meta["intake"] = {
+                "source_kind": self.workspace.source_kind,
+                "files": len(self.workspace.files),
+                "skipped": [list(s) for s in self.workspace.skipped][:50],
+                "notes": list(self.workspace.notes),
+            }
+        if self.located is not None:
+            meta["located"] = {
+                "graded_file": self.located.graded_file,
+                "module_name": self.located.module_name,
+                "node_class": self.located.node_class,
+                "pipeline_class": self.located.pipeline_class,
+                "reason": self.located.reason,
+                "candidates": self.located.candidates,
+            }
+        meta["recordings"] = {
+            n: {"path": r.truth.path, "frames": len(r.truth.frames)}
+            for n, r in self.recordings.items()
+        }
+        if self.evidence is not None:
+            meta["run"] = {
+                "imported": self.evidence.imported,
+                "constructed": self.evidence.constructed,
+                "restarts": self.evidence.restarts,
+                "wall_seconds": round(self.evidence.wall_seconds, 3),
+                "node_class": self.evidence.node_class,
+            }
+        return meta
+
+    def report_context(self) -> dict[str, Any]:
+        """What the HTML report needs beyond results.json (never written to disk as such)."""
+        return {
+            "evidence": self.evidence,
+            "reference_evidence": self.reference_evidence,
+            "truths": {n: r.truth for n, r in self.recordings.items()},
+            "checks": self.checks,
+            "scan": self.scan_report,
+            "sources": self.sources,
+            "timing_recording": self.timing_name,
+            "timing_stamps": self.timing_stamps,
+            "timing": dict(self.rubric.timing),
+            "public_only": self.opts.public_only,
+            "rubric": self.rubric,
+        }
+
+
+def _zero(rubric, public_only: bool, why: str) -> list[CheckResult]:
+    return [
+        CheckResult(spec.id, spec.category, spec.name, 0.0, spec.points, f"Not graded: {why}")
+        for spec in rubric.checks(public_only)
+    ]
+
+
+def finite_or_none(x: Any) -> float | None:
+    """A float when finite, else None (for JSON)."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if np.isfinite(v) else None

@@ -1,0 +1,167 @@
+"""``grader run``: one submission from intake to ``results.json``."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from grader import __version__
+from grader.checks.base import CheckResult
+from grader.errors import GraderError
+from grader.evidence import RunEvidence
+from grader.progress import Progress
+from grader.results import (
+    build_results,
+    fault_results,
+    write_results,
+)
+from grader.rubric import Rubric, RubricError, load_rubric
+
+EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
+
+
+@dataclass
+class GradeOptions:
+    """What to grade and how."""
+
+    submission: Path
+    out: Path
+    rubric: Rubric
+    bags: Path | None = None
+    commit: str | None = None
+    public_only: bool = False  # self-check: public checks, no reference
+    use_reference: bool = True  # time the reference beside the student
+    frame_cache: Path | None = None  # shared frame cache (batch); default: the user cache
+    forbidden_extra: list[Path] = field(default_factory=list)  # e.g. other submissions
+    progress: Progress | None = None
+    label: str | None = None  # the submission's display name
+
+
+@dataclass
+class Graded:
+    """The outcome of grading one submission."""
+
+    results: dict[str, Any]
+    results_path: Path
+    checks: list[CheckResult]
+    evidence: RunEvidence | None
+    context: dict[str, Any]
+    grader_fault: bool
+
+
+def _check_modules() -> None:
+    # Importing a category module registers its checks.
+    from grader.checks import (  # noqa: F401
+        cylinders,
+        labeling,
+        planes,
+        preprocessing,
+        ros_integration,
+    )
+
+
+def grade(opts: GradeOptions) -> Graded:
+    """Grade one submission and write ``results.json`` (and the report) into ``opts.out``.
+
+    Args:
+        opts: The options.
+
+    Returns:
+        What was graded. A grader fault is caught and written as a fault result.
+    """
+    from grader import pipeline  # the heavy imports live there
+
+    started = time.monotonic()
+    progress = opts.progress or Progress.for_stream(sys.stderr)
+    opts.out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="grader-run-"))
+    meta: dict[str, Any] = {
+        "submission": opts.label or opts.submission.name,
+        "graded_file": None,
+        "submission_sha256": None,
+    }
+    try:
+        _check_modules()
+        state = pipeline.Pipeline(opts, tmp, progress, meta)
+        checks, deductions, review, output = state.run()
+        doc = build_results(
+            opts.rubric,
+            checks,
+            deductions,
+            meta=meta | state.extra_meta(),
+            review=review,
+            output=output,
+            execution_time=time.monotonic() - started,
+        )
+        path = write_results(doc, opts.out)
+        graded = Graded(doc, path, checks, state.evidence, state.report_context(), False)
+    except Exception as exc:  # the grader broke: say so, charge nothing
+        why = f"{type(exc).__name__}: {exc}"
+        tb = traceback.format_exc()
+        doc = fault_results(opts.rubric, why, meta | {"grader_traceback": tb.splitlines()[-12:]})
+        doc["execution_time"] = round(time.monotonic() - started, 4)
+        path = write_results(doc, opts.out)
+        graded = Graded(doc, path, [], None, {"fault": tb}, True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    _render_report(graded, opts)
+    return graded
+
+
+def _render_report(graded: Graded, opts: GradeOptions) -> None:
+    try:
+        from grader.report import render_report
+    except ImportError:
+        return
+    try:
+        render_report(graded.results, graded.context, opts.out)
+    except Exception as exc:  # a report bug must never lose the grade already written
+        (opts.out / "report-error.txt").write_text(
+            f"report rendering failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}",
+            encoding="utf-8",
+        )
+
+
+def cli_run(args: argparse.Namespace) -> int:
+    """``grader run SUBMISSION [--out DIR] [--rubric FILE] [--bags DIR] [--commit REV]``."""
+    src = Path(args.submission)
+    if not src.exists():
+        print(f"grader run: {src}: no such file or folder", file=sys.stderr)
+        return EXIT_USAGE
+    if args.commit and not src.is_dir():
+        print(f"grader run: --commit needs a git checkout folder, got {src}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.bags and not Path(args.bags).is_dir():
+        print(f"grader run: --bags {args.bags}: not a folder", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        rubric = load_rubric(args.rubric)
+    except RubricError as exc:
+        print(f"grader run: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    opts = GradeOptions(
+        submission=src,
+        out=Path(args.out),
+        rubric=rubric,
+        bags=Path(args.bags) if args.bags else None,
+        commit=args.commit,
+    )
+    try:
+        graded = grade(opts)
+    except GraderError as exc:
+        print(f"grader run: {exc}", file=sys.stderr)
+        return EXIT_FAULT
+    from grader.summary import print_summary
+
+    print_summary(graded.results, graded.results_path, sys.stdout)
+    return EXIT_FAULT if graded.grader_fault else EXIT_OK
+
+
+__all__ = ["GradeOptions", "Graded", "grade", "cli_run", "__version__"]

@@ -1,0 +1,1 @@
+"""ROS 2 package ``builtin_interfaces`` (grader stand-in)."""

@@ -1,0 +1,1 @@
+"""ROS 2 package ``std_msgs`` (grader stand-in)."""

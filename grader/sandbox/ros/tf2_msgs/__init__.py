@@ -1,0 +1,1 @@
+"""ROS 2 package ``tf2_msgs`` (grader stand-in)."""

@@ -1,0 +1,1 @@
+"""ROS 2 package ``visualization_msgs`` (grader stand-in)."""

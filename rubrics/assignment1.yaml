@@ -1,0 +1,126 @@
+# Rubric for Assignment 1: Semantic Landmark Extraction and Classification.
+# Points come from the assignment's own table (section 6.1) and deductions (6.2). Every
+# threshold a check uses is a value here, so a TA can change it without touching code.
+id: assignment1
+title: "Assignment 1: Semantic Landmark Extraction and Classification"
+version: 1
+
+# Recordings graded by default: bundled, each NAME/ with NAME.truth.json beside it.
+recordings: [rgbd_bag_0, rgbd_bag_1, rgbd_bag_2, stress_wall, stress_table, stress_close_pair,
+             stress_half_view, stress_far]
+topic: /oakd/points
+scan_rules: assignment1/scan.yaml
+questions: assignment1/questions.yaml
+
+limits:
+  submission_seconds: 600     # wall time for the whole submission
+  callback_seconds: 20        # wall time for one callback or one method probe
+  memory_mb: 3072             # address space of the worker
+  open_files: 256
+  max_restarts: 3             # worker restarts after a hang or crash before the rest is skipped
+  output_mb: 256              # published data kept per frame
+
+seed: 20261212
+
+timing:
+  recording: rgbd_bag_1       # full-resolution copy, generated deterministically into the cache
+  frames: 8                   # frames of it replayed for timing
+  rate: 0.5                   # ros2 bag play --rate
+  queue_depth: 10             # default when the subscription's depth cannot be read
+  reference_nominal_seconds: 0.15  # the reference's budgeted median; a slower machine stretches the period
+
+categories:
+  preprocessing:
+    title: Data Preprocessing
+    max_score: 3
+    checks:
+      - id: box_filter
+        name: Box filter
+        points: 1
+        public: true
+      - id: voxel_grid
+        name: Voxel downsampling
+        points: 1
+        public: true
+        params: {count_tolerance: 0.02}
+      - id: lag
+        name: No significant lag at 0.5x playback
+        points: 1
+        public: true
+        params: {full_fraction: 0.90, half_fraction: 0.50}
+
+  plane_segmentation:
+    title: Plane Segmentation
+    max_score: 3
+    checks:
+      - id: plane_removal
+        name: Floor, ceiling and table removed; cylinders kept; walls not taken for the floor
+        points: 3
+        public: true
+        params: {removed_fraction: 0.90, kept_fraction: 0.90, grid: 0.04}
+
+  cylinder_detection:
+    title: Cylinder Detection
+    max_score: 5
+    checks:
+      - id: cylinder_f1
+        name: Cylinders found where they are, with the right radius
+        points: 5
+        public: true
+        params:
+          min_visible_points: 200
+          match_distance: 0.10
+          full_center: 0.03
+          full_radius: 0.01
+          half_center: 0.06
+          half_radius: 0.02
+          f1_for_full: 0.9
+
+  semantic_labeling:
+    title: Semantic Labeling
+    max_score: 3
+    checks:
+      - id: rgb_to_hsv
+        name: rgb_to_hsv agrees with colorsys
+        points: 1
+        public: true
+        params: {samples: 1000, hue_tolerance_deg: 0.5, sv_tolerance: 0.005}
+      - id: color_labels
+        name: Red, green and blue cylinders labelled correctly
+        points: 2
+        public: true
+        params: {match_distance: 0.10, accuracy_for_full: 0.9}
+
+  ros_integration:
+    title: ROS Integration
+    max_score: 1
+    checks:
+      - id: stage_clouds
+        name: Pipeline stages published as well-formed PointCloud2
+        points: 0.5
+        public: true
+      - id: markers
+        name: Upright CYLINDER markers in the input frame
+        points: 0.5
+        public: true
+        params: {upright_tolerance_deg: 10}
+
+  pink_bonus:
+    title: Pink cylinder (bonus)
+    max_score: 1
+    bonus: true
+    checks:
+      - id: pink
+        name: Pink cylinder labelled pink
+        points: 1
+        public: false
+        params: {fraction: 0.70, match_distance: 0.10}
+
+deductions:
+  - id: banned_libraries
+    name: Use of banned libraries
+    points: -5
+    once: true
+  - id: oral_checkoff
+    name: Oral checkoff
+    points: null          # entered by the TA (grader checkoff record)

@@ -1,0 +1,2 @@
+from cyl_pkg.helpers import cluster_points
+import open3d

@@ -1,0 +1,3 @@
+from open3d import geometry  # expect: open3d banned
+
+pcd = geometry.PointCloud()  # expect: open3d banned

@@ -1,0 +1,1 @@
+import math, sklearn, struct  # expect: sklearn banned
