@@ -84,11 +84,13 @@ def measure(path: Path, runs: int) -> dict:
         for msg in read_clouds(path):
             nbytes += msg.nbytes
             frames += 1
+            del msg  # as a streaming consumer would: only the reader's message stays alive
         best_read = min(best_read, time.perf_counter() - t0)
         t0 = time.perf_counter()
         for msg in read_clouds(path):
             cloud = decode_cloud(msg)
             assert cloud.xyz.shape == (msg.height * msg.width, 3)
+            del msg, cloud
         best_all = min(best_all, time.perf_counter() - t0)
     return {
         "frames": frames,

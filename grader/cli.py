@@ -33,7 +33,12 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--rubric", default=None, help="rubric YAML (default assignment1)")
         p.add_argument("--bags", default=None, help="folder of recordings with truth sidecars")
         p.add_argument("--commit", default=None, help="grade this commit of a git checkout")
-        p.add_argument("--jobs", type=int, default=1, help=argparse.SUPPRESS)
+        # Used by ``grader batch`` for each child run; not part of the documented interface.
+        p.add_argument("--frame-cache", default=None, help=argparse.SUPPRESS)
+        p.add_argument("--label", default=None, help=argparse.SUPPRESS)
+        p.add_argument("--forbid", action="append", default=[], help=argparse.SUPPRESS)
+        p.add_argument("--public-only", action="store_true", help=argparse.SUPPRESS)
+        p.add_argument("--no-reference", action="store_true", help=argparse.SUPPRESS)
     elif path == ("check",):
         p.add_argument("path", nargs="?", default=".", help="your submission (default: here)")
         p.add_argument("--out", default="grader-check", help="output folder")

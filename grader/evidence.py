@@ -103,6 +103,15 @@ class RecordingRun:
 
 
 @dataclass
+class ObjectValue:
+    """A returned object that is not a number, string, array or container (probe values)."""
+
+    type: str  # the class name
+    repr: str  # its repr(), capped
+    attrs: dict[str, Any] = field(default_factory=dict)  # public attributes, decoded
+
+
+@dataclass
 class ProbeResult:
     """A direct call of a pipeline method on controlled input."""
 

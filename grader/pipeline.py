@@ -237,12 +237,12 @@ class Pipeline:
         return tasks
 
     def probes(self) -> list[ProbeSpec]:
-        from grader.checks import labeling, planes, preprocessing
+        from grader.checks import cylinders, labeling, planes, preprocessing
 
         seed = self.rubric.seed
         specs: list[ProbeSpec] = []
         for mod, fn in ((preprocessing, "preprocessing_probes"), (planes, "plane_probes"),
-                        (labeling, "hsv_probes")):
+                        (cylinders, "cylinder_probes"), (labeling, "hsv_probes")):
             build = getattr(mod, fn, None)
             if build is not None:
                 specs.extend(build(seed))
@@ -250,11 +250,11 @@ class Pipeline:
 
     def run_student(self, timing_dir: Path | None) -> None:
         from grader.sandbox.runner import SandboxJob, run_job
-        from grader.scan.rules import load_rules
+        from grader.scan.rules import banned_modules
 
         t0 = time.monotonic()
         loc = self.located
-        banned = load_rules(self.rubric.scan_rules).banned_modules
+        banned = banned_modules(self.rubric.scan_rules)
         job = SandboxJob(
             workspace=self.workspace.root,
             module_file=loc.graded_file,

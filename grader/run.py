@@ -152,6 +152,11 @@ def cli_run(args: argparse.Namespace) -> int:
         rubric=rubric,
         bags=Path(args.bags) if args.bags else None,
         commit=args.commit,
+        public_only=bool(getattr(args, "public_only", False)),
+        use_reference=not getattr(args, "no_reference", False),
+        frame_cache=Path(args.frame_cache) if getattr(args, "frame_cache", None) else None,
+        forbidden_extra=[Path(p).resolve() for p in getattr(args, "forbid", [])],
+        label=getattr(args, "label", None),
     )
     try:
         graded = grade(opts)

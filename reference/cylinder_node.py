@@ -4,6 +4,7 @@ The class layout, method names and signatures are the skeleton's. Only NumPy, ma
 scipy.spatial.cKDTree do the work; every loop over points is vectorized.
 """
 
+import array
 import math
 
 import numpy as np
@@ -69,6 +70,8 @@ class PipelineConfig:
         self.min_cyl_extent = 0.08       # inliers must span this much along the axis (m)
         self.min_cyl_arc_deg = 75.0      # ... and this much of the circle
         self.cyl_height = 0.4
+        self.fallback_max_points = 600   # strips up to this many voxels get the sliver fit
+        self.sliver_radius_tol = 0.006
         self.snap_marker_y = False       # the skeleton snaps the marker y to 0.0; we do not
 
 
@@ -228,18 +231,28 @@ class CylinderPipeline:
         if len(pts) == 0:
             return pts.reshape(0, 3).astype(np.float64), colors.reshape(0, 3).astype(np.float64)
         vs = self.cfg.voxel_size
-        ijk = np.floor(pts / vs).astype(np.int64)
+        ijk = np.floor(pts * (1.0 / vs)).astype(np.int32)
         ijk -= ijk.min(axis=0)
-        dims = ijk.max(axis=0) + 1
+        dims = ijk.max(axis=0).astype(np.int64) + 1
         # One integer key per voxel: np.unique on a 1-D array is much faster than on rows.
         keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-        _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-        inverse = inverse.ravel()
-        out_p = np.empty((len(counts), 3))
-        out_c = np.empty((len(counts), 3))
+        ncells = int(dims.prod())
+        if ncells <= 20_000_000:
+            occupied = np.unique(keys)
+            # A lookup table from voxel key to output row is O(N); return_inverse would sort.
+            lut = np.empty(ncells, dtype=np.int64)
+            lut[occupied] = np.arange(len(occupied))
+            inverse = lut[keys]
+        else:
+            occupied, inverse = np.unique(keys, return_inverse=True)
+            inverse = inverse.ravel()
+        m = len(occupied)
+        counts = np.bincount(inverse, minlength=m).astype(np.float64)
+        out_p = np.empty((m, 3))
+        out_c = np.empty((m, 3))
         for j in range(3):
-            out_p[:, j] = np.bincount(inverse, weights=pts[:, j], minlength=len(counts))
-            out_c[:, j] = np.bincount(inverse, weights=colors[:, j], minlength=len(counts))
+            out_p[:, j] = np.bincount(inverse, weights=pts[:, j], minlength=m)
+            out_c[:, j] = np.bincount(inverse, weights=colors[:, j], minlength=m)
         out_p /= counts[:, None]
         out_c /= counts[:, None]
         return out_p, out_c
@@ -266,7 +279,7 @@ class CylinderPipeline:
         nb = nb - nb.mean(axis=1, keepdims=True)
         # The right singular vectors of the centred neighbours are the eigenvectors of their
         # scatter matrix; eigh on the 3x3 matrices is the same answer, batched and cheaper.
-        cov = np.einsum('nki,nkj->nij', nb, nb)
+        cov = np.matmul(nb.transpose(0, 2, 1), nb)
         _, vecs = np.linalg.eigh(cov)
         normals = vecs[:, :, 0]                          # smallest eigenvalue first
         # Orient every normal toward the camera (the origin) so "inward" is well defined.
@@ -427,6 +440,18 @@ class CylinderPipeline:
         return c, float(r)
 
     def refine_cylinder(self, raw, center, axis, radius, planes=()):
+        """Refits centre and radius on the full-resolution points (two passes: the second
+        selects the points around the first pass's circle).
+
+        :return: (center, radius, n_points) or None.
+        """
+        first = self._refine_once(raw, center, axis, planes)
+        if first is None:
+            return None
+        second = self._refine_once(raw, first[0], axis, planes)
+        return first if second is None else second
+
+    def _refine_once(self, raw, center, axis, planes=()):
         """Refits centre and radius on the full-resolution points around a found cylinder.
 
         Stereo depth errors lie along the camera ray, and a plain circle fit shrinks the
@@ -434,11 +459,22 @@ class CylinderPipeline:
         the axis, the difference between each point's range and the range at which its ray
         meets the circle (Gauss-Newton on centre and radius).
 
-        :param raw: (N,3) box-filtered points (before voxelization).
+        :param raw: (N,3) points before voxelization; the whole cloud is best (NaN allowed),
+                    so a cylinder cut by the box edge is still fitted on all of its surface.
         :param planes: removed planes (normal, d, n); points on them are ignored.
         :return: (center, radius, n_points) or None when too few points support the fit.
         """
         cfg = self.cfg
+        # Points are taken around the nominal radius: the voxel fit's radius may be off.
+        radius = cfg.cyl_radius
+        reach = radius + 0.03
+        # A cheap per-axis crop first: the full cloud has a few hundred thousand points.
+        crop = np.ones(len(raw), dtype=bool)
+        for j in (0, 2):
+            if abs(axis[j]) < 0.5:
+                crop &= np.abs(raw[:, j] - center[j]) <= reach + cfg.cyl_height * abs(axis[j])
+        raw = raw[crop].astype(np.float64)
+        raw = raw[np.isfinite(raw).all(axis=1)]
         rel = raw - center
         along = rel @ axis
         rd = np.linalg.norm(rel - np.outer(along, axis), axis=1)
@@ -448,8 +484,8 @@ class CylinderPipeline:
             q3 = q3[np.abs(q3 @ normal + d) > cfg.plane_remove_dist]
         if len(q3) < cfg.min_cyl_inliers:
             return None
-        if len(q3) > 6000:
-            q3 = q3[:: int(math.ceil(len(q3) / 6000))]
+        if len(q3) > 3000:
+            q3 = q3[:: int(math.ceil(len(q3) / 3000))]
         e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 0.0, 1.0])
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(axis, e1)
@@ -459,14 +495,26 @@ class CylinderPipeline:
         u = q / np.maximum(rng_, 1e-9)[:, None]
 
         def residual(prm, u, rng_):
-            # Range error of rays that meet the circle; a ray that misses it adds how far it
-            # passes outside (so a too-small starting radius still gets pulled out).
-            uw = -(u @ prm[:2])
-            c2 = prm[:2] @ prm[:2]
-            disc = uw * uw - c2 + prm[2] * prm[2]
-            hit = -uw - np.sqrt(np.maximum(disc, 0.0))
-            miss = np.where(disc < 0, np.sqrt(np.maximum(c2 - uw * uw, 0.0)) - prm[2], 0.0)
-            return np.concatenate([rng_ - hit, miss])
+            """Range error of rays that meet the circle, plus, for a ray that misses it, how
+            far it passes outside (so a too-small radius still gets pulled out); with the
+            Jacobian in (cx, cy, r)."""
+            c = prm[:2]
+            a = u @ c
+            c2 = c @ c
+            disc = a * a - c2 + prm[2] * prm[2]
+            hit = disc >= 0
+            root = np.sqrt(np.maximum(disc, 1e-8))
+            res = np.where(hit, rng_ - (a - root), 0.0)
+            jac = np.zeros((2 * len(u), 3))
+            jh = -(u - (a[:, None] * u - c) / root[:, None])
+            jac[: len(u), :2] = np.where(hit[:, None], jh, 0.0)
+            jac[: len(u), 2] = np.where(hit, prm[2] / root, 0.0)
+            gap = np.sqrt(np.maximum(c2 - a * a, 1e-8))
+            miss = np.where(hit, 0.0, gap - prm[2])
+            jm = (c - a[:, None] * u) / gap[:, None]
+            jac[len(u):, :2] = np.where(hit[:, None], 0.0, jm)
+            jac[len(u):, 2] = np.where(hit, 0.0, -1.0)
+            return np.concatenate([res, miss]), jac
 
         # Start from the nominal radius: the voxel fit is biased small, and the range
         # residual leaves a shallow valley between radius and centre depth.
@@ -475,17 +523,12 @@ class CylinderPipeline:
         for _ in range(4):
             uk, rk = u[keep], rng_[keep]
             for _ in range(30):
-                r0 = residual(prm, uk, rk)
-                J = np.empty((len(r0), 3))
-                for j in range(3):
-                    dp = prm.copy()
-                    dp[j] += 1e-6
-                    J[:, j] = (residual(dp, uk, rk) - r0) / 1e-6
+                r0, J = residual(prm, uk, rk)
                 step, *_ = np.linalg.lstsq(J, -r0, rcond=None)
                 prm = prm + step
                 if np.abs(step).max() < 1e-6:
                     break
-            res = residual(prm, u, rng_)[: len(u)]
+            res = residual(prm, u, rng_)[0][: len(u)]
             sigma = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
             new = np.abs(res) <= max(3.0 * sigma, 0.004)
             if new.sum() < cfg.min_cyl_inliers:
@@ -527,7 +570,7 @@ class CylinderPipeline:
         n1, n2 = normals[i1], normals[i2]
         axis = np.cross(n1, n2)
         alen = np.linalg.norm(axis, axis=1)
-        ok = (i1 != i2) & (alen > 0.25)                  # the normals must differ by > ~15 deg
+        ok = (i1 != i2) & (alen > 0.15)                  # the normals must differ by > ~9 deg
         axis[ok] /= alen[ok, None]
         ok &= np.abs(axis @ up) >= cfg.cyl_axis_thresh
         if not ok.any():
@@ -632,11 +675,13 @@ class CylinderPipeline:
 
         Bands follow the measured real cylinders: red sits near magenta (H about 335-342) and is
         barely saturated (S about 0.17-0.23); pink is a more saturated, bluer magenta (H below
-        about 331, S above 0.28). Green is H 60-170, blue H 170-270.
+        about 331, S above 0.28). Green is H 60-170, blue H 170-270; H 15-60 (beige, brown) is no cylinder.
         """
         h, s, v = self.rgb_to_hsv(float(rgb[0]), float(rgb[1]), float(rgb[2]))
         if s < 0.08:
             return None                                  # grey: floor, walls, shadows
+        if 15 <= h < 60:
+            return None                                  # beige and brown: floor, walls, tables
         if 60 <= h < 170:
             return 'green'
         if 170 <= h < 270:
@@ -679,6 +724,8 @@ class CylinderPipeline:
                 res = self.find_single_cylinder(
                     pts[idx], normals[idx], cfg.cyl_iters,
                     up=None if floor is None else floor[0])
+                if res is None and raw is not None and len(idx) <= cfg.fallback_max_points:
+                    res = self.fit_sliver(pts[idx], normals[idx], raw, floor, planes)
                 if res is None:
                     break
                 center, axis, radius, mask = res
@@ -704,6 +751,49 @@ class CylinderPipeline:
                     found.append(((center, axis, radius), LABEL_RGB[name], name, int(mask.sum())))
         return found, cand
 
+    def fit_sliver(self, pts, normals, raw, floor, planes):
+        """Fits a cylinder seen only as a narrow strip (cut by the image edge or the box).
+
+        Point-normal RANSAC needs normals that differ, which a strip of one or two voxels
+        does not give. Here the seed is the strip's mean point stepped one radius inward
+        along its mean normal, the fit is the ray-range fit on the full-resolution points,
+        and it is kept only if the radius comes out close to the nominal one and the strip's
+        voxels lie on the fitted surface.
+
+        :return: (center, axis, radius, inlier_mask) like find_single_cylinder, or None.
+        """
+        cfg = self.cfg
+        if len(pts) < cfg.min_cyl_inliers:
+            return None
+        axis = self._up() if floor is None else np.asarray(floor[0], dtype=float)
+        mean_n = normals.mean(axis=0)
+        mean_n = mean_n - (mean_n @ axis) * axis
+        if np.linalg.norm(mean_n) < 0.3:
+            return None                                  # flat or facing up: not a side wall
+        mean_n /= np.linalg.norm(mean_n)
+        seed = pts.mean(axis=0) - cfg.cyl_radius * mean_n
+        fine = self.refine_cylinder(raw, seed, axis, cfg.cyl_radius, planes)
+        if fine is None:
+            return None
+        center, radius, _n = fine
+        if abs(radius - cfg.cyl_radius) > cfg.sliver_radius_tol:
+            return None
+        rel = pts - center
+        along = rel @ axis
+        radial = rel - np.outer(along, axis)
+        rdist = np.linalg.norm(radial, axis=1)
+        mask = np.abs(rdist - radius) <= 1.5 * cfg.cyl_dist
+        if mask.mean() < 0.7 or mask.sum() < cfg.min_cyl_inliers:
+            return None
+        if np.ptp(along[mask]) < cfg.min_cyl_extent:
+            return None
+        # The axis must lie behind the strip, seen from the camera.
+        if np.linalg.norm(center - (center @ axis) * axis) <= np.mean(
+                np.linalg.norm(pts[mask] - np.outer(pts[mask] @ axis, axis), axis=1)):
+            return None
+        center = center + axis * 0.5 * (along[mask].max() + along[mask].min())
+        return center, axis, float(radius), mask
+
     @staticmethod
     def _axis_gap(center, axis, other):
         """Distance of point ``other`` from the axis through ``center``."""
@@ -721,20 +811,25 @@ class CylinderPipeline:
         up_dir = -axis if float(axis @ self._up()) > 0 else axis
         return base + up_dir * (self.cfg.cyl_height / 2)
 
-    def process(self, pts, colors):
-        """Runs the whole pipeline on finite points (N,3) with colours (N,3) in 0..1.
+    def process(self, pts, colors, boxed=False, full=None):
+        """Runs the whole pipeline on points (N,3) with colours (N,3) in 0..1.
+
+        ``boxed`` says the points already went through box_filter (the node does that on
+        the raw message to save copying); ``full`` is then the whole cloud (N,3, NaN allowed)
+        for the final fit.
 
         :return: list of ((center, axis, radius), rgb_color, name). Stage clouds are kept in
                  self.last_stages and the removed planes in self.last_planes.
         """
         cfg = self.cfg
-        pts_box, colors_box = self.box_filter(pts, colors)
+        pts_box, colors_box = (pts, colors) if boxed else self.box_filter(pts, colors)
         pts_v, colors_v = self.downsample(pts_box, colors_box)
         normals = self.estimate_normals(pts_v, k=cfg.normal_k)
         pts_np, colors_np, normals_np, planes = self.remove_planes(pts_v, colors_v, normals)
         self.last_planes = planes
         floor = self._floor(planes)
-        found, cand = self.detect(pts_np, colors_np, normals_np, floor, pts_box, planes)
+        raw = full if full is not None else (pts_box if boxed else pts)
+        found, cand = self.detect(pts_np, colors_np, normals_np, floor, raw, planes)
         self.last_stages = {
             'box': (pts_box, colors_box),
             'voxel': (pts_v, colors_v),
@@ -800,7 +895,11 @@ class CylinderProcessorNode(Node):
         c = (np.clip(colors, 0, 1) * 255).astype(np.uint32)
         rgb_packed = (255 << 24) | (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
         data = np.hstack([pts.astype(np.float32), rgb_packed.view(np.float32).reshape(-1, 1)])
-        msg.data = data.tobytes()
+        # An array.array('B') is taken as is; bytes would make rclpy check every byte in
+        # Python (about half a second for a 300k-point stage cloud).
+        buf = array.array('B')
+        buf.frombytes(data.tobytes())
+        msg.data = buf
         return msg
 
     def listener_callback(self, msg):
@@ -811,21 +910,23 @@ class CylinderProcessorNode(Node):
         stride = msg.point_step // 4
         raw_data = np.frombuffer(msg.data, dtype=np.float32).reshape(-1, stride)
 
-        # 1. Extraction: Get XYZ points and Filter NaNs
+        # 1. Extraction + box filter on views of the message. NaN (invalid depth) fails every
+        # comparison, so the box filter drops it too, and only the ~1/3 of the points that
+        # survive are copied and colour-decoded.
         pts = raw_data[:, :3]
-        finite_mask = np.all(np.isfinite(pts), axis=1)
-        pts = pts[finite_mask]
+        packed = raw_data[:, 4]
+        pts_box, packed_box = self.pipeline.box_filter(pts, packed)
 
         # 2. Color Extraction: Decode packed float32 RGB values
-        rgb_uint32 = raw_data[finite_mask, 4].view(np.uint32)
-        raw_colors = np.vstack([
-            ((rgb_uint32 >> 16) & 0xFF) / 255.0,  # Red
-            ((rgb_uint32 >> 8) & 0xFF) / 255.0,   # Green
-            (rgb_uint32 & 0xFF) / 255.0           # Blue
-        ]).T
+        rgb_uint32 = packed_box.view(np.uint32)
+        colors_box = np.empty((len(rgb_uint32), 3), dtype=np.float32)
+        colors_box[:, 0] = (rgb_uint32 >> 16) & 0xFF  # Red
+        colors_box[:, 1] = (rgb_uint32 >> 8) & 0xFF   # Green
+        colors_box[:, 2] = rgb_uint32 & 0xFF          # Blue
+        colors_box *= 1.0 / 255.0
 
         # Final detections format: list of ((center, axis, radius), rgb_color, name)
-        detected_cylinders = self.pipeline.process(pts, raw_colors)
+        detected_cylinders = self.pipeline.process(pts_box, colors_box, boxed=True, full=pts)
 
         stages = self.pipeline.last_stages
         self.pub_stage0.publish(self.numpy_to_pc2_rgb(*stages['box'], frame_id))

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from evidence_factory import context, cylinder_marker, frame_run, frame_truth, published
+
 from grader.checks.common import SKELETON_BOX, in_box
 from grader.checks.preprocessing import (
     _probe_points,
@@ -52,27 +52,36 @@ def test_box_probe_mask_convention_passes_and_is_interpreted():
     pts, _ = _probe_points(0)
     mask = in_box(pts, *SKELETON_BOX)
     probe = ProbeResult("box_filter", "box_filter", True, value=(mask,))
-    res = check_box_filter(context([frame_run(0)], ft, config=CFG, probes={"box_filter": probe}), {})
+    res = check_box_filter(
+        context([frame_run(0)], ft, config=CFG, probes={"box_filter": probe}), {}
+    )
     assert res.score == 1.0
     assert any("mask" in i["how"] for i in res.interpretations)
 
 
 def test_box_probe_none_scores_zero_with_the_reason():
     probe = ProbeResult("box_filter", "box_filter", True, value=None)
-    res = check_box_filter(context([frame_run(0)], [frame_truth(0)], probes={"box_filter": probe}), {})
+    res = check_box_filter(
+        context([frame_run(0)], [frame_truth(0)], probes={"box_filter": probe}), {}
+    )
     assert res.score == 0.0
     assert "skeleton's default box" in res.output
 
 
 def test_voxel_stage_passes_and_random_subsample_fails():
     ft = [frame_truth(i, seed=i) for i in range(2)]
-    good = [frame_run(i, [published("pipeline/stage1_voxel", voxelize(boxed(f)))]) for i, f in enumerate(ft)]
+    good = [
+        frame_run(i, [published("pipeline/stage1_voxel", voxelize(boxed(f)))])
+        for i, f in enumerate(ft)
+    ]
     assert check_voxel_grid(context(good, ft, config=CFG), {"count_tolerance": 0.02}).score == 1.0
     rng = np.random.default_rng(1)
     bad = []
     for i, f in enumerate(ft):
         b = boxed(f)
-        bad.append(frame_run(i, [published("s", b[rng.choice(len(b), len(b) // 5, replace=False)])]))
+        bad.append(
+            frame_run(i, [published("s", b[rng.choice(len(b), len(b) // 5, replace=False)])])
+        )
     res = check_voxel_grid(context(bad, ft, config=CFG), {"count_tolerance": 0.02})
     assert res.score == 0.0, res.output
 
@@ -80,10 +89,17 @@ def test_voxel_stage_passes_and_random_subsample_fails():
 def _timing_ctx(seconds: float, work: bool = True):
     ft = [frame_truth(0)]
     marks = [cylinder_marker(0.1, 0.1, 1.2)] if work else []
-    timing = RecordingRun("timing:x", [frame_run(i, markers=marks, seconds=seconds) for i in range(8)], 8)
-    ctx = context([frame_run(0)], ft, extra_runs={"timing:x": timing}, timing_recording="timing:x",
-                  timing_stamps=[1765000000_500000000 + i * 500_000_000 for i in range(8)],
-                  timing_params={"rate": 0.5, "queue_depth": 10, "simulate_seconds": 60})
+    timing = RecordingRun(
+        "timing:x", [frame_run(i, markers=marks, seconds=seconds) for i in range(8)], 8
+    )
+    ctx = context(
+        [frame_run(0)],
+        ft,
+        extra_runs={"timing:x": timing},
+        timing_recording="timing:x",
+        timing_stamps=[1765000000_500000000 + i * 500_000_000 for i in range(8)],
+        timing_params={"rate": 0.5, "queue_depth": 10, "simulate_seconds": 60},
+    )
     return ctx
 
 
@@ -102,7 +118,9 @@ def test_lag_gives_nothing_to_a_node_that_does_nothing():
 def test_lag_calibrates_on_a_slow_machine():
     ctx = _timing_ctx(1.6)
     ctx.timing_params["reference_nominal_seconds"] = 0.15
-    ctx.reference_timing = RecordingRun("timing:x", [frame_run(i, seconds=0.45) for i in range(8)], 8)
+    ctx.reference_timing = RecordingRun(
+        "timing:x", [frame_run(i, seconds=0.45) for i in range(8)], 8
+    )
     res = check_lag(ctx, {})
     assert res.details["stretch"] == 3.0
     assert res.score == 1.0 and "scaled" in res.output

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from evidence_factory import context, cylinder_marker, frame_run, frame_truth, published
+
 from grader.checks.ros_integration import check_markers, check_stage_clouds, marker_axis
 
 

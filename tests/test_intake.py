@@ -30,17 +30,20 @@ def make_zip(path: Path, files: dict[str, bytes | str], **kw) -> Path:
 
 
 def test_github_zip_unwraps_top_folder_and_skips_caches(tmp_path: Path) -> None:
-    src = make_zip(tmp_path / "repo-main.zip", {
-        "repo-main/cylinder_node.py": NODE,
-        "repo-main/README.md": "hi",
-        "repo-main/__pycache__/cylinder_node.cpython-310.pyc": b"\0" * 10,
-        "repo-main/.git/HEAD": "ref: refs/heads/main",
-        "repo-main/.venv/lib/x.py": "x",
-        "repo-main/build/pkg/x.txt": "x",
-        "repo-main/install/setup.bash": "x",
-        "repo-main/log/latest": "x",
-        "__MACOSX/repo-main/._cylinder_node.py": b"\x00\x05\x16\x07",
-    })
+    src = make_zip(
+        tmp_path / "repo-main.zip",
+        {
+            "repo-main/cylinder_node.py": NODE,
+            "repo-main/README.md": "hi",
+            "repo-main/__pycache__/cylinder_node.cpython-310.pyc": b"\0" * 10,
+            "repo-main/.git/HEAD": "ref: refs/heads/main",
+            "repo-main/.venv/lib/x.py": "x",
+            "repo-main/build/pkg/x.txt": "x",
+            "repo-main/install/setup.bash": "x",
+            "repo-main/log/latest": "x",
+            "__MACOSX/repo-main/._cylinder_node.py": b"\x00\x05\x16\x07",
+        },
+    )
     ws = open_submission(src, tmp_path / "out")
     assert ws.root == (tmp_path / "out" / "submission").absolute()
     assert ws.files == ["README.md", "cylinder_node.py"]
@@ -57,12 +60,15 @@ def test_github_zip_unwraps_top_folder_and_skips_caches(tmp_path: Path) -> None:
 
 
 def test_colcon_workspace_zip_keeps_src_layout(tmp_path: Path) -> None:
-    src = make_zip(tmp_path / "ws.zip", {
-        "ws/src/my_pkg/package.xml": "<package><name>my_pkg</name></package>",
-        "ws/src/my_pkg/my_pkg/__init__.py": "",
-        "ws/src/my_pkg/my_pkg/cylinder_node.py": NODE,
-        "ws/build/my_pkg/junk.o": "x",
-    })
+    src = make_zip(
+        tmp_path / "ws.zip",
+        {
+            "ws/src/my_pkg/package.xml": "<package><name>my_pkg</name></package>",
+            "ws/src/my_pkg/my_pkg/__init__.py": "",
+            "ws/src/my_pkg/my_pkg/cylinder_node.py": NODE,
+            "ws/build/my_pkg/junk.o": "x",
+        },
+    )
     ws = open_submission(src, tmp_path / "out")
     assert "src/my_pkg/my_pkg/cylinder_node.py" in ws.files
     assert ("build/", "colcon build output") in ws.skipped
@@ -130,11 +136,18 @@ def test_existing_workspace_is_refused(tmp_path: Path) -> None:
 
 
 def _git(repo: Path, *args: str) -> str:
-    env = {**os.environ, "GIT_AUTHOR_NAME": "s", "GIT_AUTHOR_EMAIL": "s@x",
-           "GIT_COMMITTER_NAME": "s", "GIT_COMMITTER_EMAIL": "s@x",
-           "GIT_CONFIG_GLOBAL": os.devnull, "GIT_CONFIG_NOSYSTEM": "1"}
-    return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True,
-                          text=True, env=env).stdout.strip()
+    env = {
+        **os.environ,
+        "GIT_AUTHOR_NAME": "s",
+        "GIT_AUTHOR_EMAIL": "s@x",
+        "GIT_COMMITTER_NAME": "s",
+        "GIT_COMMITTER_EMAIL": "s@x",
+        "GIT_CONFIG_GLOBAL": os.devnull,
+        "GIT_CONFIG_NOSYSTEM": "1",
+    }
+    return subprocess.run(
+        ["git", "-C", str(repo), *args], check=True, capture_output=True, text=True, env=env
+    ).stdout.strip()
 
 
 def test_git_commit_is_exported_without_touching_the_checkout(tmp_path: Path) -> None:
@@ -197,8 +210,10 @@ def test_git_bad_rev_is_a_clear_error(tmp_path: Path) -> None:
     assert not (tmp_path / "out" / "submission").exists()
 
 
-@pytest.mark.parametrize("name", ["../evil.py", "/etc/x", "a/../../evil.py", "..\\evil.py",
-                                  "C:/Windows/x.py", "C:\\x.py"])
+@pytest.mark.parametrize(
+    "name",
+    ["../evil.py", "/etc/x", "a/../../evil.py", "..\\evil.py", "C:/Windows/x.py", "C:\\x.py"],
+)
 def test_zip_slip_is_refused(tmp_path: Path, name: str) -> None:
     src = make_zip(tmp_path / "s.zip", {"ok.py": "x", name: "evil"})
     with pytest.raises(IntakeError) as exc:
@@ -255,7 +270,7 @@ def test_lying_header_sizes_are_caught_while_streaming(tmp_path: Path) -> None:
     data = bytearray(src.read_bytes())
     # Claim 100 bytes in the central directory (what zipfile trusts) and the local header.
     cd = data.rindex(b"PK\x01\x02")
-    data[cd + 24:cd + 28] = (100).to_bytes(4, "little")
+    data[cd + 24 : cd + 28] = (100).to_bytes(4, "little")
     data[22:26] = (100).to_bytes(4, "little")
     src.write_bytes(bytes(data))
     with pytest.raises(IntakeError, match=r"'big.py' cannot be read \(the zip is damaged\)"):
@@ -273,8 +288,10 @@ def test_total_size_cap_is_enforced(tmp_path: Path) -> None:
 
 def test_zip_of_a_zip_is_unwrapped_once(tmp_path: Path) -> None:
     inner = make_zip(tmp_path / "submission.zip", {"repo-main/cylinder_node.py": NODE})
-    outer = make_zip(tmp_path / "outer.zip", {"submission.zip": inner.read_bytes(),
-                                               "__MACOSX/._submission.zip": "x"})
+    outer = make_zip(
+        tmp_path / "outer.zip",
+        {"submission.zip": inner.read_bytes(), "__MACOSX/._submission.zip": "x"},
+    )
     ws = open_submission(outer, tmp_path / "out")
     assert ws.files == ["cylinder_node.py"]
     assert "unwrapped nested zip submission.zip" in ws.notes
@@ -330,8 +347,10 @@ def test_big_mcap_is_skipped_without_being_read(tmp_path: Path) -> None:
     data[at + 1000] ^= 0xFF
     src.write_bytes(bytes(data))
     ws = open_submission(src, tmp_path / "out")
-    assert ("bags/rgbd_bag_0/rgbd_bag_0_0.mcap",
-            "ROS bag file (the grader supplies the recordings)") in ws.skipped
+    assert (
+        "bags/rgbd_bag_0/rgbd_bag_0_0.mcap",
+        "ROS bag file (the grader supplies the recordings)",
+    ) in ws.skipped
     assert ws.files == ["bags/rgbd_bag_0/metadata.yaml", "cylinder_node.py"]
 
 
@@ -346,13 +365,17 @@ def test_compressible_bag_is_skipped_not_refused(tmp_path: Path) -> None:
 
 
 def test_large_and_data_files_are_skipped(tmp_path: Path) -> None:
-    src = make_zip(tmp_path / "s.zip", {
-        "node.py": NODE,
-        "notes.txt": os.urandom(6 * 1024 * 1024),
-        "cloud.npy": os.urandom(2 * 1024 * 1024),
-        "small.npy": os.urandom(100),
-        "old.db3": "x",
-    }, compression=zipfile.ZIP_STORED)
+    src = make_zip(
+        tmp_path / "s.zip",
+        {
+            "node.py": NODE,
+            "notes.txt": os.urandom(6 * 1024 * 1024),
+            "cloud.npy": os.urandom(2 * 1024 * 1024),
+            "small.npy": os.urandom(100),
+            "old.db3": "x",
+        },
+        compression=zipfile.ZIP_STORED,
+    )
     ws = open_submission(src, tmp_path / "out")
     skipped = dict(ws.skipped)
     assert skipped["notes.txt"] == "larger than 5 MB (6 MB)"

@@ -63,15 +63,19 @@ def test_skeleton_single_file(tmp_path: Path) -> None:
 
 
 def test_colcon_workspace_imports_its_own_package(tmp_path: Path) -> None:
-    ws = ws_from(tmp_path, {
-        "ws/src/my_pkg/package.xml": "<package><name>my_pkg</name></package>",
-        "ws/src/my_pkg/setup.py": "package_name = 'my_pkg'\n",
-        "ws/src/my_pkg/my_pkg/__init__.py": "",
-        "ws/src/my_pkg/my_pkg/pipeline.py": PIPELINE.replace("import numpy as np\n", ""),
-        "ws/src/my_pkg/my_pkg/cylinder_node.py":
-            node(imports="from my_pkg.pipeline import CylinderPipeline"),
-        "ws/src/my_pkg/test/test_flake8.py": "def test_flake8():\n    pass\n",
-    })
+    ws = ws_from(
+        tmp_path,
+        {
+            "ws/src/my_pkg/package.xml": "<package><name>my_pkg</name></package>",
+            "ws/src/my_pkg/setup.py": "package_name = 'my_pkg'\n",
+            "ws/src/my_pkg/my_pkg/__init__.py": "",
+            "ws/src/my_pkg/my_pkg/pipeline.py": PIPELINE.replace("import numpy as np\n", ""),
+            "ws/src/my_pkg/my_pkg/cylinder_node.py": node(
+                imports="from my_pkg.pipeline import CylinderPipeline"
+            ),
+            "ws/src/my_pkg/test/test_flake8.py": "def test_flake8():\n    pass\n",
+        },
+    )
     loc = locate(ws)
     assert loc.graded_file == "src/my_pkg/my_pkg/cylinder_node.py"
     assert loc.module_name == "my_pkg.cylinder_node"
@@ -87,19 +91,25 @@ def test_colcon_workspace_imports_its_own_package(tmp_path: Path) -> None:
         f"assert importlib.util.find_spec({loc.module_name!r}) is not None\n"
         "print('ok')\n"
     )
-    out = subprocess.run([sys.executable, "-I", "-c", code], capture_output=True, text=True,
-                         cwd=tmp_path)
+    out = subprocess.run(
+        [sys.executable, "-I", "-c", code], capture_output=True, text=True, cwd=tmp_path
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
 
 
 def test_ros_package_without_init_py_still_imports_by_package_name(tmp_path: Path) -> None:
-    ws = ws_from(tmp_path, {
-        "cyl_pkg/package.xml": "<package><name>cyl_pkg</name></package>",
-        "cyl_pkg/cyl_pkg/node.py": node(imports="from cyl_pkg.pipeline import CylinderPipeline"),
-        "cyl_pkg/cyl_pkg/pipeline.py": PIPELINE,
-        "README.md": "r",
-    })
+    ws = ws_from(
+        tmp_path,
+        {
+            "cyl_pkg/package.xml": "<package><name>cyl_pkg</name></package>",
+            "cyl_pkg/cyl_pkg/node.py": node(
+                imports="from cyl_pkg.pipeline import CylinderPipeline"
+            ),
+            "cyl_pkg/cyl_pkg/pipeline.py": PIPELINE,
+            "README.md": "r",
+        },
+    )
     loc = locate(ws)
     assert loc.module_name == "cyl_pkg.node"
     assert loc.import_roots[0] == ws.root / "cyl_pkg"
@@ -107,11 +117,14 @@ def test_ros_package_without_init_py_still_imports_by_package_name(tmp_path: Pat
 
 
 def test_relative_import_of_the_pipeline(tmp_path: Path) -> None:
-    ws = ws_from(tmp_path, {
-        "pkg/__init__.py": "",
-        "pkg/algo.py": PIPELINE,
-        "pkg/node.py": node(imports="from .algo import CylinderPipeline"),
-    })
+    ws = ws_from(
+        tmp_path,
+        {
+            "pkg/__init__.py": "",
+            "pkg/algo.py": PIPELINE,
+            "pkg/node.py": node(imports="from .algo import CylinderPipeline"),
+        },
+    )
     loc = locate(ws)
     assert loc.module_name == "pkg.node"
     assert loc.pipeline_file == "pkg/algo.py"
@@ -135,38 +148,55 @@ def test_two_nodes_prefer_the_one_with_the_pipeline(tmp_path: Path) -> None:
 
 
 def test_two_equal_nodes_shortest_path_then_alphabetical(tmp_path: Path) -> None:
-    loc = locate(ws_from(tmp_path, {"old/cylinder_node.py": node(), "b_node.py": node(),
-                                    "a_node.py": node()}))
+    loc = locate(
+        ws_from(
+            tmp_path, {"old/cylinder_node.py": node(), "b_node.py": node(), "a_node.py": node()}
+        )
+    )
     assert loc.graded_file == "a_node.py"
     assert "first alphabetically" in loc.reason
     assert len([c for c in loc.candidates if c["kind"] == "node"]) == 3
     assert chosen(loc) == ["a_node.py"]
     (tmp_path / "again").mkdir()
-    again = locate(ws_from(tmp_path / "again", {"b_node.py": node(), "a_node.py": node(),
-                                                "old/cylinder_node.py": node()}))
+    again = locate(
+        ws_from(
+            tmp_path / "again",
+            {"b_node.py": node(), "a_node.py": node(), "old/cylinder_node.py": node()},
+        )
+    )
     assert again.graded_file == loc.graded_file
 
 
 def test_entry_point_breaks_the_tie(tmp_path: Path) -> None:
-    loc = locate(ws_from(tmp_path, {
-        "pkg/setup.py": "from setuptools import setup\nsetup(entry_points={'console_scripts': "
-                        "['run = pkg.zz_node:main']})\n",
-        "pkg/pkg/__init__.py": "",
-        "pkg/pkg/aa_node.py": node(),
-        "pkg/pkg/zz_node.py": node(),
-    }))
+    loc = locate(
+        ws_from(
+            tmp_path,
+            {
+                "pkg/setup.py": "from setuptools import setup\nsetup(entry_points={'console_scripts': "
+                "['run = pkg.zz_node:main']})\n",
+                "pkg/pkg/__init__.py": "",
+                "pkg/pkg/aa_node.py": node(),
+                "pkg/pkg/zz_node.py": node(),
+            },
+        )
+    )
     assert loc.graded_file == "pkg/zz_node.py"  # the single top folder pkg/ was unwrapped
     assert loc.module_name == "pkg.zz_node"
     assert "console_scripts" in loc.reason
 
 
 def test_aliases_and_inherited_node(tmp_path: Path) -> None:
-    loc = locate(ws_from(tmp_path, {
-        "base.py": "import rclpy.node as rn\nclass Base(rn.Node):\n    pass\n",
-        "det.py": "from base import Base\nfrom sensor_msgs.msg import PointCloud2 as PC2\n"
-                  "class Det(Base):\n    def __init__(self):\n"
-                  "        self.create_subscription(PC2, 't', self.cb, 10)\n",
-    }))
+    loc = locate(
+        ws_from(
+            tmp_path,
+            {
+                "base.py": "import rclpy.node as rn\nclass Base(rn.Node):\n    pass\n",
+                "det.py": "from base import Base\nfrom sensor_msgs.msg import PointCloud2 as PC2\n"
+                "class Det(Base):\n    def __init__(self):\n"
+                "        self.create_subscription(PC2, 't', self.cb, 10)\n",
+            },
+        )
+    )
     assert loc.graded_file == "det.py"
     assert loc.node_class == "Det"
     base = next(c for c in loc.candidates if c["file"] == "base.py")
@@ -174,11 +204,16 @@ def test_aliases_and_inherited_node(tmp_path: Path) -> None:
 
 
 def test_syntax_error_and_bad_encoding_are_problems_not_crashes(tmp_path: Path) -> None:
-    loc = locate(ws_from(tmp_path, {
-        "good_node.py": node(),
-        "broken_node.py": node() + "\ndef oops(:\n",
-        "latin.py": "x = 1\ny = 'caf\xe9'\n".encode("latin-1"),
-    }))
+    loc = locate(
+        ws_from(
+            tmp_path,
+            {
+                "good_node.py": node(),
+                "broken_node.py": node() + "\ndef oops(:\n",
+                "latin.py": "x = 1\ny = 'caf\xe9'\n".encode("latin-1"),
+            },
+        )
+    )
     assert loc.graded_file == "good_node.py"
     by_file = {c["file"]: c for c in loc.candidates}
     broken = by_file["broken_node.py"]
@@ -194,14 +229,19 @@ def test_only_a_broken_node_says_so(tmp_path: Path) -> None:
     assert loc.nothing_gradable is not None
     assert loc.nothing_gradable.startswith(
         "no Python file defines a ROS 2 Node that subscribes to a PointCloud2; "
-        "found 1 .py file: cylinder_node.py.")
-    assert "cylinder_node.py mentions Node and PointCloud2 but could not be parsed" \
+        "found 1 .py file: cylinder_node.py."
+    )
+    assert (
+        "cylinder_node.py mentions Node and PointCloud2 but could not be parsed"
         in loc.nothing_gradable
+    )
 
 
 def test_module_level_pipeline_functions_and_a_node(tmp_path: Path) -> None:
-    funcs = ("def box_filter(pts, colors):\n    return pts, colors\n\n"
-             "def find_plane_ransac(pts):\n    return None\n\n")
+    funcs = (
+        "def box_filter(pts, colors):\n    return pts, colors\n\n"
+        "def find_plane_ransac(pts):\n    return None\n\n"
+    )
     loc = locate(ws_from(tmp_path, {"node.py": funcs + node()}))
     assert loc.graded_file == "node.py"
     assert loc.pipeline_class is None
@@ -210,10 +250,15 @@ def test_module_level_pipeline_functions_and_a_node(tmp_path: Path) -> None:
 
 
 def test_pipeline_functions_imported_from_another_file(tmp_path: Path) -> None:
-    loc = locate(ws_from(tmp_path, {
-        "steps.py": "def downsample(p, c):\n    return p, c\n",
-        "node.py": node(imports="from steps import downsample"),
-    }))
+    loc = locate(
+        ws_from(
+            tmp_path,
+            {
+                "steps.py": "def downsample(p, c):\n    return p, c\n",
+                "node.py": node(imports="from steps import downsample"),
+            },
+        )
+    )
     assert loc.pipeline_file == "steps.py"
     assert loc.pipeline_functions == ["downsample"]
 
@@ -226,11 +271,16 @@ def test_subscription_of_unrecognised_type_is_a_weak_fallback(tmp_path: Path) ->
 
 
 def test_nothing_gradable_lists_what_was_found(tmp_path: Path) -> None:
-    loc = locate(ws_from(tmp_path, {
-        "pipeline.py": PIPELINE,
-        "helper.py": "x = 1\n",
-        "viz.py": "from rclpy.node import Node\nclass Viz(Node):\n    pass\n",
-    }))
+    loc = locate(
+        ws_from(
+            tmp_path,
+            {
+                "pipeline.py": PIPELINE,
+                "helper.py": "x = 1\n",
+                "viz.py": "from rclpy.node import Node\nclass Viz(Node):\n    pass\n",
+            },
+        )
+    )
     assert loc.graded_file is None and loc.node_class is None
     assert loc.nothing_gradable == (
         "no Python file defines a ROS 2 Node that subscribes to a PointCloud2; found 3 .py "

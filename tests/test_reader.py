@@ -173,7 +173,7 @@ def test_bag_written_by_rosbags_itself(tmp_path: Path):
             writer.write(cam, m.stamp_ns, STORE.serialize_cdr(_pc2(m, STORE), PC2))
             # Over 1 MiB of other messages, so some chunks hold no cloud at all.
             for k in range(3):
-                data = STORE.serialize_cdr(string(data="x" * 400_000), "std_msgs/msg/String")
+                data = STORE.serialize_cdr(string(data="x" * 600_000), "std_msgs/msg/String")
                 writer.write(img, m.stamp_ns + k + 1, data)
     assert list_topics(path) == {"/oakd/points": PC2, "/chatter": "std_msgs/msg/String"}
     assert count_clouds(path) == 4
@@ -184,6 +184,13 @@ def test_bag_written_by_rosbags_itself(tmp_path: Path):
         assert np.array_equal(decode_cloud(g).rgb, decode_cloud(w).rgb)
     # The bare .mcap inside the folder reads the same without metadata.yaml.
     [inner] = path.glob("*.mcap")
+    from mcap.reader import make_reader
+
+    with inner.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    cloud_channel = next(c.id for c in summary.channels.values() if c.topic == "/oakd/points")
+    # The layout really has chunks the reader can skip without decompressing them.
+    assert any(cloud_channel not in c.message_index_offsets for c in summary.chunk_indexes)
     assert_same(list(read_clouds(inner)), msgs)
 
 
@@ -403,3 +410,16 @@ def test_find_recordings(tmp_path: Path):
     write_mcap(tmp_path / "b_folder.mcap", msgs)
     with pytest.raises(RecordingError, match="two recordings are named 'b_folder'"):
         find_recordings(tmp_path)
+
+
+def test_big_endian_cdr_header_is_parsed(tmp_path: Path):
+    """CDR_BE encapsulation: the header is big-endian, the point bytes are as declared."""
+    from rosbags.rosbag2 import Writer
+
+    msgs = odd_clouds(2)
+    with Writer(tmp_path / "rb", version=8) as writer:
+        conn = writer.add_connection("/oakd/points", PC2, typestore=STORE)
+        for m in msgs:
+            raw = STORE.serialize_cdr(_pc2(m, STORE), PC2, little_endian=False)
+            writer.write(conn, m.stamp_ns, raw)
+    assert_same(list(read_clouds(tmp_path / "rb")), msgs)

@@ -271,6 +271,10 @@ def test_a_ta_can_remove_an_allowance(tmp_path):
         ("rules:\n  - id: a\n    severity: banned\n    message: m\n", "needs 'modules'"),
         ("rules:\n  - id: a\n    severity: banned\n    message: m\n    module: [x]\n", "unknown"),
         ("rules: [\n", "not valid YAML"),
+        (
+            "rules:\n  - id: a\n    severity: review\n    message: m\n    ast_grep: {kindd: call}\n",
+            "invalid",
+        ),
     ],
 )
 def test_bad_rules_are_refused(tmp_path, bad, words):

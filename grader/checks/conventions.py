@@ -26,6 +26,20 @@ _RADIUS_KEYS = ("radius", "r")
 _FOUND_KEYS = ("found", "ok", "success", "valid")
 
 
+def probe_seed(ctx: Any, params: dict[str, Any]) -> int:
+    """The seed the probes were built with: ``params["seed"]``, else the context's rubric seed."""
+    return int(params.get("seed", getattr(ctx, "seed", 0)))
+
+
+def pick_probe(probes: dict[str, Any], name: str) -> Any:
+    """The probe result to read: ``name`` if it ran, else ``name_module``, else whichever exists."""
+    options = [probes.get(name), probes.get(name + "_module")]
+    for pr in options:
+        if pr is not None and pr.ok:
+            return pr
+    return next((pr for pr in options if pr is not None), None)
+
+
 @dataclass
 class Part:
     """One element of a return value, classified."""
@@ -77,7 +91,8 @@ def classify(v: Any, n: int, key: str | None = None) -> Part:
     if arr.ndim == 1 and np.issubdtype(arr.dtype, np.integer):
         if len(arr) == n and set(np.unique(arr).tolist()) <= {0, 1} and n > 4:
             return Part("mask", arr.astype(bool), key)
-        if len(arr) == 0 or (arr.min() >= 0 and arr.max() < n):
+        # Indices are unique; an int vector like [0, 1, 0] is a normal, not an index list.
+        if len(arr) == 0 or (arr.min() >= 0 and arr.max() < n and len(np.unique(arr)) == len(arr)):
             return Part("indices", arr.astype(np.int64), key)
     if arr.ndim == 1 and len(arr) == 3:
         return Part("vec3", arr.astype(float), key)
@@ -568,7 +583,8 @@ def hsv_agreement(
         dv = np.abs(v - truth[:, 2])
         with np.errstate(invalid="ignore"):
             ok = (grey | (dh <= ht)) & (ds <= st) & (dv <= st)
-        ok &= np.isfinite(student).all(axis=1)
+        # A grey's hue is free, even NaN; S and V must be numbers.
+        ok &= np.isfinite(student[:, 1:]).all(axis=1) & (grey | np.isfinite(student[:, 0]))
         out.append(HsvAgreement(name, float(ok.mean()) if len(ok) else 0.0, ok, dh, ds, dv, ht, st))
     # Stable sort keeps the skeleton's convention first on a tie.
     return sorted(out, key=lambda a: -a.fraction)

@@ -274,7 +274,7 @@ def cylinder_detections(
     return out, notes
 
 
-def cylinder_topics(run: RunEvidence | None, rec: RecordingRun | None) -> list[str]:
+def cylinder_topics(rec: RecordingRun | None) -> list[str]:
     """Topics that carried at least one CYLINDER marker in a recording, sorted."""
     topics = set()
     if rec is not None:
@@ -322,7 +322,9 @@ def assign(
     cost = np.where(dist <= max_dist, dist, big)
     rows, cols = linear_sum_assignment(cost)
     pairs = [
-        (int(r), int(c), float(dist[r, c])) for r, c in zip(rows, cols, strict=True) if dist[r, c] <= max_dist
+        (int(r), int(c), float(dist[r, c]))
+        for r, c in zip(rows, cols, strict=True)
+        if dist[r, c] <= max_dist
     ]
     return sorted(pairs)
 

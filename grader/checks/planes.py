@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from grader.checks.base import CheckContext, CheckResult, register
-from grader.checks.conventions import read_plane_return
+from grader.checks.conventions import pick_probe, probe_seed, read_plane_return
 from grader.checks.matching import box_of, frame_error, graded_recordings, pair_frames, run_problem
 from grader.evidence import FrameRun, FrameTruth, ProbeSpec, PublishedCloud
 from grader.recordings.labels import label_points
@@ -26,7 +26,6 @@ PLANE_METHODS = [
     "fit_plane",
     "detect_plane",
 ]
-DEFAULT_SEED = 20261212  # the rubric's seed; params["seed"] overrides
 DEFAULTS: dict[str, Any] = {
     "removed_fraction": 0.90,
     "kept_fraction": 0.90,
@@ -35,6 +34,11 @@ DEFAULTS: dict[str, Any] = {
     # A kept cylinder/wall cell may be filled from a neighbouring cell: a voxel grid coarser
     # than the 4 cm cells moves points across a cell border.
     "kept_neighbourhood": 1,
+    # Not for walls: a wall taken for the floor leaves its noisy outliers scattered over
+    # its cells, and a neighbourhood would count those as kept (measured on stress_wall:
+    # kept walls 0.93-0.98 of cells without it, removed walls 0.02-0.22 at a 2-3 cm
+    # threshold; with a neighbourhood removed walls read 0.56-0.80).
+    "wall_neighbourhood": 0,
     # Cylinder points this close to a floor/table are removed with it by a correct node.
     "plane_margin": 0.03,
     "min_cells": 5,  # fewer truth cells than this: the surface is not judged on that frame
@@ -85,23 +89,26 @@ def plane_probes(seed: int) -> list[ProbeSpec]:
     """The method-level probe of ``find_plane_ransac`` (evidence only; scoring is scene-level).
 
     Args:
-        seed: The rubric's seed (the same value must reach the check as ``params["seed"]``,
-            or be the default 20261212).
+        seed: The rubric's seed (the check rebuilds the input from ``CheckContext.seed``).
 
     Returns:
-        One probe: the student's plane method called on :func:`plane_probe_input`.
+        Two probes, ``find_plane_ransac`` (on the pipeline) and ``find_plane_ransac_module``
+        (a module function): the student's plane method on :func:`plane_probe_input`.
     """
     pts, _ = plane_probe_input(seed)
     return [
+        ProbeSpec(PROBE_NAME, list(PLANE_METHODS), args=[pts], target="pipeline", seed=seed),
+        # Module-level functions instead of a pipeline class (seen in real submissions).
         ProbeSpec(
-            name=PROBE_NAME, methods=list(PLANE_METHODS), args=[pts], target="pipeline", seed=seed
-        )
+            PROBE_NAME + "_module", list(PLANE_METHODS), args=[pts], target="module", seed=seed
+        ),
     ]
 
 
 def _cells(xyz: np.ndarray, grid: float) -> np.ndarray:
     """Encode the grid cell of each point as one int64."""
-    ijk = np.floor(xyz / grid).astype(np.int64) + (1 << 20)
+    # Clipped so a wild published point cannot overflow the 21-bit fields.
+    ijk = np.floor(np.clip(xyz, -1e4, 1e4) / grid).astype(np.int64) + (1 << 20)
     return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
 
 
@@ -234,7 +241,7 @@ def judge_frame(
         xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
     )
     pcells = _cells(xyz, float(params["grid"])) if len(xyz) else np.zeros(0, dtype=np.int64)
-    k = int(params["kept_neighbourhood"])
+    k, kw = int(params["kept_neighbourhood"]), int(params["wall_neighbourhood"])
     reasons = []
     if cells.removable:
         total = left = 0
@@ -253,7 +260,7 @@ def judge_frame(
     if cells.walls:
         total = kept = 0
         for w, tc in cells.walls.items():
-            kept += int(np.isin(tc, _dilate(np.unique(pcells[pi == w]), k)).sum())
+            kept += int(np.isin(tc, _dilate(np.unique(pcells[pi == w]), kw)).sum())
             total += len(tc)
         out.wall_kept = kept / total
     rf, kf, wf = (
@@ -300,7 +307,7 @@ def _probe_summary(
     ctx: CheckContext, params: dict[str, Any]
 ) -> tuple[str, dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
     """Read the find_plane_ransac probe (evidence only)."""
-    pr = ctx.run.probes.get(PROBE_NAME)
+    pr = pick_probe(ctx.run.probes, PROBE_NAME)
     if pr is None:
         return "", {}, [], []
     if not pr.ok:
@@ -311,7 +318,7 @@ def _probe_summary(
             [],
             [],
         )
-    pts, floor = plane_probe_input(int(params.get("seed", DEFAULT_SEED)))
+    pts, floor = plane_probe_input(probe_seed(ctx, params))
     reading = read_plane_return(pr.value, pts, floor)
     det = reading.against(np.array([0.0, 1.0, 0.0]), -_FLOOR_Y, floor)
     det["method"] = pr.method

@@ -23,10 +23,25 @@ from grader.checks.common import (
 from grader.checks.timing import simulate_playback
 from grader.evidence import ProbeSpec
 
-BOX_METHODS = ["box_filter", "passthrough_filter", "pass_through_filter", "crop_box", "box_crop",
-               "filter_box", "apply_box_filter", "passthrough"]
-VOXEL_METHODS = ["downsample", "voxel_downsample", "voxel_grid", "voxel_filter",
-                 "downsample_voxel", "voxel_grid_filter", "voxelize"]
+BOX_METHODS = [
+    "box_filter",
+    "passthrough_filter",
+    "pass_through_filter",
+    "crop_box",
+    "box_crop",
+    "filter_box",
+    "apply_box_filter",
+    "passthrough",
+]
+VOXEL_METHODS = [
+    "downsample",
+    "voxel_downsample",
+    "voxel_grid",
+    "voxel_filter",
+    "downsample_voxel",
+    "voxel_grid_filter",
+    "voxelize",
+]
 
 # Probe inputs avoid points near the skeleton's box faces, so inclusive and exclusive bounds
 # select the same points.
@@ -106,17 +121,21 @@ def check_box_filter(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     res.details["probe"] = probe_line
     if scene_ok or probe_ok:
         res.score = 1.0
-    lines = [f"Box used: min {np.round(lo, 3).tolist()} max {np.round(hi, 3).tolist()} "
-             f"({box_src})."]
+    lines = [
+        f"Box used: min {np.round(lo, 3).tolist()} max {np.round(hi, 3).tolist()} ({box_src})."
+    ]
     if why:
         lines.append(f"Not measured on recordings: {why}.")
     lines += scene_lines
     lines.append(probe_line)
-    lines.append("Full point: the box-filtered cloud (published, or returned by box_filter) holds "
-                 "exactly the input points inside your box." if res.score else
-                 "No point: neither a published cloud nor box_filter() returned exactly the input "
-                 "points inside your box. Publish the box stage (e.g. pipeline/stage0_box) before "
-                 "downsampling, or keep box_filter(pts, colors) returning (pts, colors).")
+    lines.append(
+        "Full point: the box-filtered cloud (published, or returned by box_filter) holds "
+        "exactly the input points inside your box."
+        if res.score
+        else "No point: neither a published cloud nor box_filter() returned exactly the input "
+        "points inside your box. Publish the box stage (e.g. pipeline/stage0_box) before "
+        "downsampling, or keep box_filter(pts, colors) returning (pts, colors)."
+    )
     res.output = "\n".join(lines)
     return res
 
@@ -154,8 +173,9 @@ def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
                 if not ok:
                     # A tolerance of one point in a thousand absorbs points exactly on a face.
                     inside = int(np.isin(row_keys(pts[expect]), row_keys(q)).sum())
-                    ok = (abs(len(q) - int(expect.sum())) <= max(1, 0.001 * len(q))
-                          and inside >= 0.999 * int(expect.sum()))
+                    ok = abs(len(q) - int(expect.sum())) <= max(
+                        1, 0.001 * len(q)
+                    ) and inside >= 0.999 * int(expect.sum())
                 stats["exact"] += int(ok)
     lines = []
     passed = False
@@ -163,15 +183,23 @@ def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
         if st["selection"] == 0:
             continue
         frac = st["exact"] / max(st["selection"], 1)
-        lines.append(f"Topic {topic}: a selection of input points on {st['selection']} frames; "
-                     f"exactly the points inside the box on {st['exact']}.")
+        lines.append(
+            f"Topic {topic}: a selection of input points on {st['selection']} frames; "
+            f"exactly the points inside the box on {st['exact']}."
+        )
         if st["selection"] and frac >= 0.9:
             passed = True
     if not lines:
         topics = cloud_topics(ctx.run)
-        lines.append("No published cloud was a plain selection of the input points"
-                     + (f" (topics seen: {', '.join(topics)})" if topics else
-                        " (no PointCloud2 was published)") + ".")
+        lines.append(
+            "No published cloud was a plain selection of the input points"
+            + (
+                f" (topics seen: {', '.join(topics)})"
+                if topics
+                else " (no PointCloud2 was published)"
+            )
+            + "."
+        )
     return passed, lines, per_topic
 
 
@@ -182,6 +210,8 @@ def _box_probe(ctx: CheckContext, lo, hi, res: CheckResult) -> tuple[bool, str]:
     if not probe.ok:
         err = probe.error.short() if probe.error else "unknown error"
         return False, f"{probe.method}() raised: {err}"
+    if probe.value is None:
+        return False, f"{probe.method}(pts, colors) returned None (still the skeleton's stub?)."
     pts, _ = _probe_points(ctx_seed(ctx))
     sel, how = points_from_return(probe.value, len(pts))
     res.interpretations.append({"item": probe.method, "how": how})
@@ -203,8 +233,11 @@ def ctx_seed(ctx: CheckContext) -> int:
 def _voxel_fit(q: np.ndarray, source: np.ndarray, v: float) -> tuple[float, float, str]:
     """(count ratio error, fraction of outputs inside an occupied voxel, grid origin used)."""
     best = (np.inf, 0.0, "")
-    for origin_name, origin in (("0", np.zeros(3)), ("min", source.min(axis=0)),
-                                ("half", np.full(3, v / 2))):
+    for origin_name, origin in (
+        ("0", np.zeros(3)),
+        ("min", source.min(axis=0)),
+        ("half", np.full(3, v / 2)),
+    ):
         occ = np.unique(np.floor((source - origin) / v).astype(np.int64), axis=0)
         if len(occ) == 0:
             continue
@@ -229,13 +262,17 @@ def check_voxel_grid(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         sizes, src = [got[0]], got[1]
     else:
         sizes, src = [0.01, 0.015, SKELETON_VOXEL, 0.025, 0.03, 0.04, 0.05], "inferred"
-    res.interpretations.append({"item": "voxel size", "how": f"{sizes[0] if got else 'tried ' + str(sizes)} ({src})"})
+    res.interpretations.append(
+        {"item": "voxel size", "how": f"{sizes[0] if got else 'tried ' + str(sizes)} ({src})"}
+    )
     lines = []
     scene_ok, scene = _voxel_scene(ctx, sizes, tol)
     res.details["scene"] = scene
     for topic, st in sorted(scene.items()):
-        lines.append(f"Topic {topic}: {st['pass']} of {st['frames']} frames have one point per "
-                     f"occupied {st['size']} m voxel (within {tol:.0%}), each inside its voxel.")
+        lines.append(
+            f"Topic {topic}: {st['pass']} of {st['frames']} frames have one point per "
+            f"occupied {st['size']} m voxel (within {tol:.0%}), each inside its voxel."
+        )
     probe_ok, probe_line = _voxel_probe(ctx, sizes, tol, res)
     lines.append(probe_line)
     if scene_ok or probe_ok:
@@ -243,10 +280,13 @@ def check_voxel_grid(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     why = not_run_reason(ctx.run)
     if why:
         lines.insert(0, f"Not measured on recordings: {why}.")
-    lines.append("Full point." if res.score else
-                 "No point: no published cloud or downsample() result had one point per occupied "
-                 "voxel. Hint: key each point by np.floor(p / voxel_size), np.unique(..., "
-                 "return_inverse=True), then average points and colours per key.")
+    lines.append(
+        "Full point."
+        if res.score
+        else "No point: no published cloud or downsample() result had one point per occupied "
+        "voxel. Hint: key each point by np.floor(p / voxel_size), np.unique(..., "
+        "return_inverse=True), then average points and colours per key."
+    )
     res.output = "\n".join(lines)
     return res
 
@@ -277,8 +317,10 @@ def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
                     continue  # not downsampled
                 best = min(((_voxel_fit(q, boxed, v), v) for v in sizes), key=lambda t: t[0][0])
                 (err, inside, origin), v = best
-                st = out.setdefault(topic, {"frames": 0, "pass": 0, "size": v, "origin": origin,
-                                            "worst_count_error": 0.0})
+                st = out.setdefault(
+                    topic,
+                    {"frames": 0, "pass": 0, "size": v, "origin": origin, "worst_count_error": 0.0},
+                )
                 st["frames"] += 1
                 st["worst_count_error"] = round(max(st["worst_count_error"], float(err)), 4)
                 st["pass"] += int(err <= tol and inside >= 0.98)
@@ -292,18 +334,24 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
         return False, "downsample() was not called (no such method found)."
     if not probe.ok:
         return False, f"{probe.method}() raised: {probe.error.short() if probe.error else '?'}"
+    if probe.value is None:
+        return False, f"{probe.method}(pts, colors) returned None (still the skeleton's stub?)."
     pts, _ = _voxel_points(ctx_seed(ctx))
     sel, how = points_from_return(probe.value, len(pts))
     if sel is None or sel.dtype == bool or np.issubdtype(sel.dtype, np.integer):
         res.review.append({"item": probe.method, "why": f"returned value read as: {how}"})
         return False, f"{probe.method}() returned no (M, 3) points ({how})."
     res.interpretations.append({"item": probe.method, "how": how})
-    (err, inside, origin), v = min(((_voxel_fit(sel.astype(np.float64), pts.astype(np.float64), v), v)
-                                    for v in sizes), key=lambda t: t[0][0])
+    (err, inside, origin), v = min(
+        ((_voxel_fit(sel.astype(np.float64), pts.astype(np.float64), v), v) for v in sizes),
+        key=lambda t: t[0][0],
+    )
     ok = err <= tol and inside >= 0.98
-    return ok, (f"{probe.method}(pts, colors) on {len(pts)} test points: {len(sel)} points out; "
-                f"count off by {err:.1%} from the occupied {v} m voxels (grid origin {origin}), "
-                f"{inside:.0%} inside an occupied voxel.")
+    return ok, (
+        f"{probe.method}(pts, colors) on {len(pts)} test points: {len(sel)} points out; "
+        f"count off by {err:.1%} from the occupied {v} m voxels (grid origin {origin}), "
+        f"{inside:.0%} inside an occupied voxel."
+    )
 
 
 # -- lag at 0.5x -----------------------------------------------------------------------------
@@ -323,7 +371,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     rec = ctx.run.recordings.get(ctx.timing_recording or "")
     why = not_run_reason(ctx.run)
     if rec is None or not rec.frames or why:
-        res.output = ("Not measured: " + (why or "the node never processed a timing frame") + ".")
+        res.output = "Not measured: " + (why or "the node never processed a timing frame") + "."
         return res
     depth = depth_default
     for sub in ctx.run.subscriptions:
@@ -331,7 +379,9 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
             depth = int(sub["depth"])
             break
     durations = [f.seconds for f in rec.frames]
-    stamps = list(ctx.timing_stamps[: len(durations)]) or [int(i * 5e8) for i in range(len(durations))]
+    stamps = list(ctx.timing_stamps[: len(durations)]) or [
+        int(i * 5e8) for i in range(len(durations))
+    ]
     stretch, ref_median = 1.0, None
     if ctx.reference_timing is not None and ctx.reference_timing.frames:
         ref_median = float(np.median([f.seconds for f in ctx.reference_timing.frames]))
@@ -341,7 +391,8 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     res.details = {
         "durations": durations,
         "reference_durations": [f.seconds for f in ctx.reference_timing.frames]
-        if ctx.reference_timing else None,
+        if ctx.reference_timing
+        else None,
         "stamps": stamps,
         "rate": rate,
         "period": sim.period,
@@ -350,8 +401,13 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         "simulation": sim.to_dict(),
     }
     if ctx.reference_timing is not None and ctx.reference_timing.frames:
-        ref_sim = simulate_playback(stamps, [f.seconds / stretch for f in ctx.reference_timing.frames],
-                                    rate=rate, depth=depth, seconds=sim_seconds)
+        ref_sim = simulate_playback(
+            stamps,
+            [f.seconds / stretch for f in ctx.reference_timing.frames],
+            rate=rate,
+            depth=depth,
+            seconds=sim_seconds,
+        )
         res.details["reference_simulation"] = ref_sim.to_dict()
     # Speed only counts for a node that does the work: one that publishes nothing derived from
     # the cloud (the bare skeleton) is fast because it does nothing.
@@ -377,18 +433,28 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."),
     ]
     if ref_median is not None:
-        lines.append(f"The reference took a median {ref_median * 1000:.0f} ms on the same frames "
-                     f"in this run" + (f"; the machine is slow, so times were scaled by 1/{stretch:.2f}."
-                                      if stretch > 1 else "."))
+        lines.append(
+            f"The reference took a median {ref_median * 1000:.0f} ms on the same frames "
+            f"in this run"
+            + (
+                f"; the machine is slow, so times were scaled by 1/{stretch:.2f}."
+                if stretch > 1
+                else "."
+            )
+        )
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")
     lines.append(f"Full point at ≥ {full:.0%} processed with a flat backlog, half at ≥ {half:.0%}.")
     if not worked:
-        lines.append("No point: on the timing frames your node published no stage cloud and no "
-                     "cylinder marker, so there was no processing to time.")
+        lines.append(
+            "No point: on the timing frames your node published no stage cloud and no "
+            "cylinder marker, so there was no processing to time."
+        )
     errors = [f for f in rec.frames if not f.ok]
     if errors:
-        lines.append(f"{len(errors)} timing frames ended in an error: {errors[0].error.short() if errors[0].error else ''}")
+        lines.append(
+            f"{len(errors)} timing frames ended in an error: {errors[0].error.short() if errors[0].error else ''}"
+        )
     if len(rec.frames) < rec.frames_total:
         lines.append(f"Only {len(rec.frames)} of {rec.frames_total} timing frames finished.")
     res.output = "\n".join(lines)

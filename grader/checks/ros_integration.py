@@ -84,8 +84,10 @@ def check_stage_clouds(ctx: CheckContext, params: dict[str, Any]) -> CheckResult
         res.score = 0.5
         lines.append(f"Half point: {', '.join(sorted(good))} well-formed in the input's frame.")
     else:
-        lines.append("No point: publish at least one pipeline stage as a PointCloud2 whose fields "
-                     "fit point_step, len(data) == row_step * height, in the input's frame_id.")
+        lines.append(
+            "No point: publish at least one pipeline stage as a PointCloud2 whose fields "
+            "fit point_step, len(data) == row_step * height, in the input's frame_id."
+        )
     res.output = "\n".join(lines)
     return res
 
@@ -120,8 +122,12 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     res = CheckResult("markers", "ros_integration", "Markers", 0.0, 0.5, "")
     why = not_run_reason(ctx.run)
     markers = cylinder_markers(ctx)
-    types = {p.topic: p.type for rec in ctx.run.recordings.values() for fr in rec.frames
-             for p in fr.publishes}
+    types = {
+        p.topic: p.type
+        for rec in ctx.run.recordings.values()
+        for fr in rec.frames
+        for p in fr.publishes
+    }
     upright = wrong_frame = lying = 0
     example_lying = None
     for name, idx, m in markers:
@@ -134,8 +140,13 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
             lying += 1
             example_lying = example_lying or (name, idx, m)
     n = len(markers)
-    res.details = {"cylinder_markers": n, "upright": upright, "wrong_frame": wrong_frame,
-                   "lying": lying, "topics": {t: ty for t, ty in types.items() if "Marker" in ty}}
+    res.details = {
+        "cylinder_markers": n,
+        "upright": upright,
+        "wrong_frame": wrong_frame,
+        "lying": lying,
+        "topics": {t: ty for t, ty in types.items() if "Marker" in ty},
+    }
     lines = []
     if why:
         lines.append(f"Nothing published: {why}.")
@@ -151,16 +162,20 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
                 f"{lying} markers are not upright (e.g. frame {idx}: orientation x,y,z,w = "
                 f"{tuple(round(v, 3) for v in m.orientation)}). An identity orientation lays the "
                 "cylinder along z (forward) in the optical frame; the skeleton's quaternion "
-                "(x = w = 0.7071) stands it up along y.")
+                "(x = w = 0.7071) stands it up along y."
+            )
     arrays = [t for t, ty in types.items() if ty.endswith("MarkerArray")]
     if not arrays and n:
-        res.interpretations.append({"item": "markers",
-                                    "how": "published as single Marker messages, read the same way"})
+        res.interpretations.append(
+            {"item": "markers", "how": "published as single Marker messages, read the same way"}
+        )
     if n and upright / n >= 0.9:
         res.score = 0.5
         lines.append("Half point.")
     else:
-        lines.append("No point: publish a MarkerArray of CYLINDER markers in the input frame, "
-                     "standing upright (marker z along the camera's y).")
+        lines.append(
+            "No point: publish a MarkerArray of CYLINDER markers in the input frame, "
+            "standing upright (marker z along the camera's y)."
+        )
     res.output = "\n".join(lines)
     return res

@@ -65,6 +65,7 @@ class _Module:
     functions: list[str] = field(default_factory=list)
     imported: set[str] = field(default_factory=set)  # names imported from other modules
     imported_modules: set[str] = field(default_factory=set)
+    classes: list[ast.ClassDef] = field(default_factory=list)
     node_aliases: set[str] = field(default_factory=lambda: {"Node"})
     pc2_aliases: set[str] = field(default_factory=lambda: {"PointCloud2"})
 
@@ -176,11 +177,14 @@ def _dotted(expr: ast.AST) -> str | None:
 
 
 def _scan_imports(m: _Module) -> None:
-    """Record imported names and modules, and the aliases of Node and PointCloud2."""
+    """Record classes, imported names and modules, and the aliases of Node and PointCloud2."""
     assert m.tree is not None
     package = m.module.rsplit(".", 1)[0] if "." in m.module else ""
+    # One walk per file: this is most of locate's time on big submissions.
     for node in ast.walk(m.tree):
-        if isinstance(node, ast.ImportFrom):
+        if isinstance(node, ast.ClassDef):
+            m.classes.append(node)
+        elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
                 # Relative import: resolve against this module's package.
@@ -209,8 +213,7 @@ def _scan_imports(m: _Module) -> None:
 
 def _find_nodes(mods: list[_Module]) -> None:
     """Mark Node subclasses (also through other Node subclasses, across files)."""
-    classes = [(m, c) for m in mods if m.tree is not None
-               for c in ast.walk(m.tree) if isinstance(c, ast.ClassDef)]
+    classes = [(m, c) for m in mods for c in m.classes]
     node_like: set[str] = set()
     changed = True
     while changed:

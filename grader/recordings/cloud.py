@@ -99,9 +99,10 @@ def _column(
     if msg.height * msg.width == 0:
         return np.zeros(shape, dtype=dtype)
     strides = (msg.row_step, msg.point_step, *([np.dtype(dtype).itemsize] * len(last)))
-    return np.ndarray(
-        shape, dtype=np.dtype(dtype).newbyteorder("<"), buffer=buf, offset=offset, strides=strides
-    )
+    dt = np.dtype(dtype)
+    if dt.kind != "V":
+        dt = dt.newbyteorder("<")
+    return np.ndarray(shape, dtype=dt, buffer=buf, offset=offset, strides=strides)
 
 
 def decode_cloud(msg: CloudMessage) -> Cloud:
@@ -171,8 +172,10 @@ def decode_cloud(msg: CloudMessage) -> Cloud:
         and fy.offset == fx.offset + 4
         and fz.offset == fx.offset + 8
     ):
-        # The common case (OAK-D): one strided copy of 12 contiguous bytes per point.
-        xyz = np.ascontiguousarray(_column(data, msg, fx.offset, "f4", (3,))).reshape(n, 3)
+        # The common case (OAK-D): one strided copy of 12 contiguous bytes per point, done as
+        # one 12-byte item per point because numpy is slow on an inner axis of length 3.
+        xyz = np.empty((n, 3), dtype=np.float32)
+        np.copyto(xyz.view("V12").reshape(h, w), _column(data, msg, fx.offset, "V12"))
     else:
         xyz = np.empty((h, w, 3), dtype=np.float32)
         for k, f in enumerate((fx, fy, fz)):
@@ -181,8 +184,11 @@ def decode_cloud(msg: CloudMessage) -> Cloud:
     rgb = None
     packed = by_name.get("rgb") or by_name.get("rgba")
     if packed is not None and packed.datatype in (5, 6, 7):
-        bgr = _column(data, msg, packed.offset, "u1", (3,))
-        rgb = np.ascontiguousarray(bgr[:, :, ::-1]).reshape(n, 3)
+        # Gather the 4 packed bytes per point first (one strided pass), then split them.
+        bgra = np.ascontiguousarray(_column(data, msg, packed.offset, "V4"))
+        bgra = bgra.view(np.uint8).reshape(n, 4)
+        rgb = np.empty((n, 3), dtype=np.uint8)
+        rgb[:, 0], rgb[:, 1], rgb[:, 2] = bgra[:, 2], bgra[:, 1], bgra[:, 0]
     elif all(c in by_name and by_name[c].datatype == 2 for c in "rgb"):
         rgb = np.empty((h, w, 3), dtype=np.uint8)
         for k, c in enumerate("rgb"):

@@ -198,9 +198,9 @@ def _string(buf: bytes, pos: int) -> tuple[str, int]:
     return bytes(buf[pos : pos + n]).decode("utf-8", "replace"), pos + n
 
 
-def _decompress(path: Path, compression: str, data: bytes, size: int) -> bytes:
+def _decompress(path: Path, compression: str, data: memoryview, size: int) -> bytes:
     if compression == "":
-        return data
+        return bytes(data)
     if compression == "zstd":
         import zstandard
 
@@ -347,7 +347,7 @@ class _Mcap:
         if compression == "":
             # Zero-copy: the records stay in the body read from the file.
             return body, pos, pos + n
-        out = _decompress(self.path, compression, body[pos : pos + n], size)
+        out = _decompress(self.path, compression, memoryview(body)[pos : pos + n], size)
         return out, 0, len(out)
 
     @staticmethod
@@ -573,7 +573,8 @@ def _metadata(folder: Path) -> dict | None:
     import yaml
 
     try:
-        doc = yaml.safe_load(meta.read_text("utf-8"))
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+        doc = yaml.load(meta.read_text("utf-8"), Loader=loader)
         info = doc["rosbag2_bagfile_information"]
     except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as exc:
         raise RecordingError(f"{meta}: not a rosbag2 metadata.yaml: {exc}") from exc

@@ -366,6 +366,10 @@ def _albedos(scene: Scene) -> np.ndarray:
 def _shade(scene: Scene, pose: Pose, us: np.ndarray, vs: np.ndarray) -> np.ndarray:
     """Colour in [0, 1] (3, ...) of the noise-free image at (u, v)."""
     _depth, surface, normal, _d = cast(scene, pose, us, vs)
+    return _shade_hits(scene, surface, normal)
+
+
+def _shade_hits(scene: Scene, surface: np.ndarray, normal: np.ndarray) -> np.ndarray:
     alb = _albedos(scene)[surface]  # -1 takes the background row
     lam = np.maximum(0.0, LIGHT[0] * normal[0] + LIGHT[1] * normal[1] + LIGHT[2] * normal[2])
     shade = np.where(surface >= 0, AMBIENT + DIFFUSE * lam, 1.0)
@@ -459,8 +463,7 @@ def render(
     cu = np.clip(uu + sx, 0, WIDTH - 1)
     cv = np.clip(vv + sy, 0, HEIGHT_PX - 1)
     if step == 1:
-        img = _shade(scene, pose, us, vs)
-        col = img[:, cv, cu]
+        col = _shade_hits(scene, surface, normal)[:, cv, cu]
     else:
         col = _shade(scene, pose, cu.astype(float), cv.astype(float))
     col = col * 255.0 + COLOR_NOISE * c_noise[:, cv, cu]
@@ -600,12 +603,13 @@ def mean_shade(x: float, z: float, cam: tuple[float, float] = (0.0, 0.0)) -> flo
 
 # Where in each band (fractions of H, S and V width) a cylinder's albedo is drawn. The colour
 # misalignment gives ~5 % of a cylinder's points the colour of the floor or wall (hue ~35,
-# bright, unsaturated), which pulls red's mean hue up toward 360 and blue's V up; the windows
-# are set so the mean lands inside the band anyway.
+# bright, unsaturated), which pulls red's mean hue up toward 360, green's down and blue's V
+# up, and a moving camera sees other sides lit differently; the windows are set so the mean
+# lands inside the band anyway (checked over seeds 1-7 and both ends of every recording).
 _DRAW: dict[str, tuple[tuple[float, float], ...]] = {
     "red": ((0.05, 0.3), (0.35, 0.65), (0.3, 0.6)),
-    "green": ((0.3, 0.6), (0.3, 0.6), (0.4, 0.7)),
-    "blue": ((0.3, 0.6), (0.35, 0.65), (0.1, 0.4)),
+    "green": ((0.45, 0.75), (0.3, 0.6), (0.3, 0.55)),
+    "blue": ((0.3, 0.6), (0.6, 0.85), (0.1, 0.4)),
     "pink": ((0.3, 0.6), (0.3, 0.6), (0.3, 0.6)),
 }
 

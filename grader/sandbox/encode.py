@@ -25,7 +25,7 @@ class ArrayStore:
     Args:
         out_dir: The job's ``out`` folder.
         prefix: Name prefix (the worker attempt), so a restarted worker never overwrites.
-        budget: Total bytes this worker may write.
+        budget: Bytes one frame or probe may write (``reset`` starts the next one's).
     """
 
     def __init__(self, out_dir: str, prefix: str, budget: int) -> None:
@@ -35,6 +35,11 @@ class ArrayStore:
         self.budget = budget
         self.used = 0
         self.n = 0
+        self.harness: Any = None  # the guards' harness-mode context factory, once installed
+
+    def reset(self) -> None:
+        """Start a new item's budget (the parent deletes the files it has read)."""
+        self.used = 0
 
     def save(self, arr: np.ndarray, cap: int = MAX_ARRAY_BYTES) -> tuple[str | None, str | None]:
         """Save one array; returns (relative name, None) or (None, why not)."""
@@ -43,10 +48,15 @@ class ArrayStore:
         if arr.nbytes > cap:
             return None, f"array of {arr.nbytes} bytes exceeds the {cap}-byte cap"
         if self.used + arr.nbytes > self.budget:
-            return None, "output budget of the run exhausted"
+            return None, "output budget of this frame/probe exhausted"
         name = f"{self.prefix}_{self.n:05d}.npy"
         self.n += 1
-        np.save(os.path.join(self.folder, name), np.ascontiguousarray(arr), allow_pickle=False)
+        path = os.path.join(self.folder, name)
+        if self.harness is not None:
+            with self.harness():
+                np.save(path, np.ascontiguousarray(arr), allow_pickle=False)
+        else:
+            np.save(path, np.ascontiguousarray(arr), allow_pickle=False)
         self.used += arr.nbytes
         return f"arrays/{name}", None
 

@@ -84,13 +84,16 @@ def _probe_as_nobody(paths: list[Path], writable: list[Path]) -> str | None:
             os.setgroups([])
             os.setgid(NOBODY)
             os.setuid(NOBODY)
-            msg = ""
+            msg = "OK"
             for p in paths:
-                mode = os.R_OK | (os.X_OK if p.is_dir() else 0)
-                if not os.access(p, mode):
+                try:
+                    ok = os.access(p, os.R_OK | (os.X_OK if os.path.isdir(p) else 0))
+                except OSError:
+                    ok = False
+                if not ok:
                     msg = f"{p} is not readable by nobody"
                     break
-            if not msg:
+            if msg == "OK":
                 for p in writable:
                     if not os.access(p, os.W_OK | os.X_OK):
                         msg = f"{p} is not writable by nobody"
@@ -107,7 +110,10 @@ def _probe_as_nobody(paths: list[Path], writable: list[Path]) -> str | None:
         data += chunk
     os.close(r)
     os.waitpid(pid, 0)
-    return data.decode(errors="replace") or None
+    text = data.decode(errors="replace")
+    if text == "OK":
+        return None
+    return text or "the check as nobody failed"
 
 
 def _chown_tree(root: Path) -> None:
@@ -150,3 +156,61 @@ def drop_to_nobody(readable: list[Path], writable: list[Path]) -> str | None:
     os.setgid(NOBODY)
     os.setuid(NOBODY)
     return None
+
+
+CLONE_NEWNS = 0x00020000
+_MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
+_MS_BIND, _MS_REC, _MS_PRIVATE = 4096, 16384, 1 << 18
+
+
+def hide_paths(forbidden: list[Path], needed: list[Path]) -> list[str]:
+    """Cover forbidden folders (empty read-only tmpfs) and files (/dev/null) in a private
+    mount namespace, so they are unreadable even to code that steps around the audit hook.
+
+    Nothing is mounted unless the namespace was made private first, so the host's mounts are
+    never touched. A forbidden path that holds something the worker needs (its frames, the
+    workspace, the interpreter) is left visible and only the audit hook guards it.
+
+    Args:
+        forbidden: Paths never readable by the worker.
+        needed: Paths the worker must still read.
+
+    Returns:
+        Notes: what was hidden, and what could not be.
+    """
+    if os.geteuid() != 0:
+        return ["forbidden paths not hidden: not root"]
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong,
+                           ctypes.c_char_p]
+    if libc.unshare(CLONE_NEWNS) != 0:
+        return [f"forbidden paths not hidden: unshare(CLONE_NEWNS): "
+                f"{os.strerror(ctypes.get_errno())}"]
+    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
+        return [f"forbidden paths not hidden: cannot make mounts private: "
+                f"{os.strerror(ctypes.get_errno())}"]
+    need = [p.resolve() for p in needed]
+    hidden, notes = 0, []
+    for f in forbidden:
+        try:
+            f = f.resolve()
+            if not f.exists():
+                continue
+        except OSError:
+            continue
+        clash = next((n for n in need if n == f or f in n.parents), None)
+        if clash is not None:
+            notes.append(f"{f} not hidden: it holds {clash}")
+            continue
+        if f.is_dir():
+            rc = libc.mount(b"tmpfs", os.fsencode(f), b"tmpfs",
+                            _MS_RDONLY | _MS_NOSUID | _MS_NODEV | _MS_NOEXEC, b"size=4k,mode=000")
+        else:
+            rc = libc.mount(b"/dev/null", os.fsencode(f), None, _MS_BIND, None)
+        if rc != 0:
+            notes.append(f"{f} not hidden: {os.strerror(ctypes.get_errno())}")
+        else:
+            hidden += 1
+    return [f"{hidden} forbidden path(s) hidden in a private mount namespace", *notes]

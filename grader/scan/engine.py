@@ -217,6 +217,10 @@ class _FileScan:
                 if rule is not None and rule.kind == "import":
                     module = self._first_arg_string(right, constants)
                     if module and not module.startswith("."):
+                        # __import__("a.b") returns the top package unless fromlist is given
+                        callee = self._callee(func, aliases)
+                        if callee.endswith("__import__") and not self._fromlist(right, constants):
+                            module = module.split(".", 1)[0]
                         targets = {module}
             if targets:
                 aliases.setdefault(left.text(), set()).update(targets)

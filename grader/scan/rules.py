@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from ast_grep_py import SgRoot
 
 from grader.scan import ScanError
 
@@ -210,6 +211,11 @@ def parse_rules(data: Any, source: str = "") -> RuleSet:
         patterns = [{"pattern": p} if isinstance(p, str) else p for p in patterns]
         if not all(isinstance(p, dict) and p for p in patterns):
             raise ScanError(f"rule {rule_id}.ast_grep: each entry must be a non-empty mapping")
+        for pattern in patterns:
+            try:
+                SgRoot("x = 1\n", "python").root().find_all(**pattern)
+            except Exception as exc:  # ast-grep raises plain exceptions for bad rules
+                raise ScanError(f"rule {rule_id}.ast_grep: {pattern!r} is invalid: {exc}") from exc
         if not (modules or names or patterns):
             raise ScanError(f"rule {rule_id}: needs 'modules', 'names' or 'ast_grep'")
         guard = entry.get("guard", severity == "banned" and not allow)

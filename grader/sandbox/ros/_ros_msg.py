@@ -144,12 +144,11 @@ def seq(name: str, elem: Any, bound: int = 0) -> _Field:
                 raise AssertionError(text)
             setattr(self, priv, value)
             return
-        if __debug__:
-            if tc == "B" and isinstance(value, (bytes, bytearray, memoryview)):
-                pass  # every byte is a valid uint8; skip rclpy's per-element Python loop
-            elif not (_is_seq(value) and (not bound or len(value) <= bound)
-                      and all(ok(v) for v in value)):
-                raise AssertionError(text)
+        # rclpy checks every element in Python even for bytes (seconds for a full-size
+        # cloud); doing the same keeps a student's publishing cost what it is under ROS.
+        if __debug__ and not (_is_seq(value) and (not bound or len(value) <= bound)
+                              and all(ok(v) for v in value)):
+            raise AssertionError(text)
         if tc is None:
             setattr(self, priv, value)
         elif tc == "B" and isinstance(value, (bytes, bytearray, memoryview)):

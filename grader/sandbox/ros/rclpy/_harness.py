@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import array
 import sys
-from typing import Any, Callable
-
-import numpy as np
+from collections.abc import Callable
+from typing import Any
 
 LOG_CAP = 10_000
 LOG_TEXT_CAP = 10_000
@@ -42,7 +41,7 @@ echo_logs = False
 copy_on_publish = True
 
 _time_ns = 0
-_state = {"init": False, "shutdown": False, "stopped": False}
+_state = {"init": False, "shutdown": False, "stopped": False, "by_harness": False}
 
 
 def drain() -> list[tuple[str, str, Any]]:
@@ -108,6 +107,15 @@ def fire_due_timers() -> int:
     return n
 
 
+def ensure_init() -> None:
+    """Initialize rclpy for the driver; the student's own first ``rclpy.init()`` then passes.
+
+    A second ``rclpy.init()`` by the student still raises RuntimeError, as in Humble.
+    """
+    if not _state["init"]:
+        _state.update(init=True, shutdown=False, stopped=False, by_harness=True)
+
+
 def stop() -> None:
     """Make ``rclpy.ok()`` False (ends ``while rclpy.ok()`` loops); ``shutdown()`` still works."""
     _state["stopped"] = True
@@ -121,6 +129,8 @@ def load_uint8(path: str) -> array.array:
     Raises:
         ValueError: The file is not a 1-D uint8 array in C order.
     """
+    import numpy as np  # only the driver needs it; keeps `import rclpy` light
+
     with open(path, "rb") as f:
         version = np.lib.format.read_magic(f)
         read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
@@ -159,7 +169,7 @@ def reset() -> None:
     echo_logs = False
     copy_on_publish = True
     _time_ns = 0
-    _state.update(init=False, shutdown=False, stopped=False)
+    _state.update(init=False, shutdown=False, stopped=False, by_harness=False)
     from rclpy import logging as _logging
 
     _logging._levels.clear()

@@ -1,0 +1,601 @@
+"""Build the report's view from results and evidence, and render it with jinja2."""
+
+from __future__ import annotations
+
+import colorsys
+import datetime as _dt
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+from markupsafe import Markup
+
+from grader.errors import GraderError
+from grader.report import svg
+
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+REPORT_DATA = "report-data.json"  # the evidence view, kept so a recorded checkoff can re-render
+CHECKOFF_DATA = "checkoff-data.json"  # run facts for `grader checkoff`
+MAX_FRAMES = 30  # rows per recording in per-frame tables
+MAX_PLOTS = 12  # top-down plots per recording
+PROBE_CHECK = {"box_filter": "box_filter", "downsample": "voxel_grid",
+               "find_plane_ransac": "plane_removal", "find_single_cylinder": "cylinder_f1",
+               "rgb_to_hsv": "rgb_to_hsv"}
+
+
+class ReportError(GraderError):
+    """The report cannot be written."""
+
+
+def _env() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATES)),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        trim_blocks=True,
+        lstrip_blocks=True,
+        undefined=jinja2.ChainableUndefined,
+    )
+    env.filters["num"] = _num
+    env.filters["pct"] = lambda x: "–" if x is None else f"{float(x):.0%}"
+    env.filters["cm"] = lambda x: "–" if x is None else f"{float(x) * 100:.1f}"
+    return env
+
+
+def _num(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (int, float)):
+        if isinstance(x, float) and not math.isfinite(x):
+            return str(x)
+        return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_num(v, digits) for v in x) + "]"
+    return str(x)
+
+
+# -- pieces shared by the report and the checkoff sheet ------------------------------------------
+
+
+def excerpt(sources: dict[str, str], file: str | None, line: int | None, around: int = 3
+            ) -> list[dict[str, Any]]:
+    """Lines around ``file:line`` of the student's source, the line itself marked.
+
+    Args:
+        sources: Source text by relative path.
+        file: The file.
+        line: The 1-based line.
+        around: Lines shown before and after.
+
+    Returns:
+        ``{n, text, hit}`` rows (empty when the source is not known).
+    """
+    if not file or not line or file not in sources:
+        return []
+    lines = sources[file].splitlines()
+    if not 0 < int(line) <= len(lines):
+        return []
+    lo, hi = max(1, int(line) - around), min(len(lines), int(line) + around)
+    return [{"n": n, "text": lines[n - 1], "hit": n == int(line)} for n in range(lo, hi + 1)]
+
+
+def header(results: dict[str, Any]) -> dict[str, Any]:
+    """Who and what: submission, hash, file, versions, date, score with bonus and deductions."""
+    extra = results.get("extra_data", {}) or {}
+    cats = extra.get("categories", {}) or {}
+    bonus = sum(float(c.get("score", 0)) for c in cats.values() if c.get("bonus"))
+    ded = [d for d in extra.get("deductions", []) or []]
+    return {
+        "submission": extra.get("submission") or "(unnamed submission)",
+        "sha256": extra.get("submission_sha256"),
+        "graded_file": extra.get("graded_file"),
+        "grader_version": extra.get("grader_version"),
+        "rubric": extra.get("rubric"),
+        "rubric_version": extra.get("rubric_version"),
+        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "score": float(results.get("score", 0.0) or 0.0),
+        "max_score": extra.get("max_score"),
+        "bonus": bonus,
+        "bonus_max": extra.get("bonus_max"),
+        "deductions": sum(float(d.get("points", 0) or 0) for d in ded),
+        "execution_time": results.get("execution_time"),
+        "fault": bool(extra.get("grader_fault")),
+    }
+
+
+def _tests(results: dict[str, Any]) -> list[dict[str, Any]]:
+    return [t for t in results.get("tests", []) or [] if isinstance(t, dict)]
+
+
+def _check_id(t: dict[str, Any]) -> str:
+    ed = t.get("extra_data") or {}
+    if ed.get("check"):
+        return str(ed["check"])
+    tags = t.get("tags") or []
+    return str(tags[1]) if len(tags) > 1 else str(t.get("name"))
+
+
+def _category_of(t: dict[str, Any]) -> str:
+    ed = t.get("extra_data") or {}
+    tags = t.get("tags") or []
+    return str(ed.get("category") or (tags[0] if tags else "other"))
+
+
+def why_sentence(output: str) -> str:
+    """The one sentence of a check's output that says why it scored what it did."""
+    lines = [ln.strip() for ln in (output or "").splitlines() if ln.strip()]
+    keys = ("No point", "Full point", "Half point", "Not graded", "Not measured", "Nothing")
+    pick = None
+    for ln in lines:
+        low = ln.lower()
+        if ln.startswith(keys) or "score" in low or " frames pass" in low:
+            pick = ln
+    pick = pick or (lines[0] if lines else "")
+    return pick if len(pick) <= 240 else pick[:239] + "…"
+
+
+def categories(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per rubric category: earned, possible, and a sentence saying why."""
+    extra = results.get("extra_data", {}) or {}
+    by_cat: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for t in _tests(results):
+        by_cat[_category_of(t)].append(t)
+    rows = []
+    cats = extra.get("categories") or {}
+    order = list(cats) + [c for c in by_cat if c not in cats]
+    for cid in order:
+        c = cats.get(cid, {})
+        tests = by_cat.get(cid, [])
+        score = float(c.get("score", sum(float(t.get("score", 0)) for t in tests)))
+        mx = float(c.get("max_score", sum(float(t.get("max_score", 0)) for t in tests)))
+        failed = [t for t in tests if float(t.get("score", 0)) < float(t.get("max_score", 0)) - 1e-9]
+        if not tests:
+            why = "No check ran."
+        elif not failed:
+            why = "All checks passed: " + "; ".join(
+                f"{t.get('name')} {float(t.get('score', 0)):g}/{float(t.get('max_score', 0)):g}"
+                for t in tests) + "."
+        else:
+            t = failed[0]
+            why = f"{t.get('name')}: {why_sentence(str(t.get('output', '')))}"
+            if len(failed) > 1:
+                why += f" (and {len(failed) - 1} more check(s) short)"
+        rows.append({"id": cid, "title": c.get("title", cid), "score": score, "max": mx,
+                     "bonus": bool(c.get("bonus")), "why": why, "checks": tests})
+    return rows
+
+
+# -- evidence views (need the run's context) ----------------------------------------------------
+
+
+def _errors(evidence, sources: dict[str, str], timing: str | None) -> dict[str, Any]:
+    """Student errors grouped: top-level (import/construct/stopped), per frame, per probe."""
+    out: dict[str, Any] = {"top": [], "frames": [], "probes": {}}
+    if evidence is None:
+        return out
+
+    def one(err, where: str) -> dict[str, Any]:
+        student = [f for f in (err.traceback or []) if f.get("file") in sources]
+        return {"where": where, "kind": err.kind, "message": err.message, "file": err.file,
+                "line": err.line, "text": err.text, "excerpt": excerpt(sources, err.file, err.line),
+                "traceback": student[-6:]}
+
+    if evidence.import_error is not None:
+        out["top"].append(one(evidence.import_error, "importing your node"))
+    if evidence.construct_error is not None:
+        out["top"].append(one(evidence.construct_error, "constructing your node"))
+    if evidence.stopped is not None:
+        out["top"].append(one(evidence.stopped, "the whole run"))
+    groups: dict[tuple, dict[str, Any]] = {}
+    for name, rec in evidence.recordings.items():
+        label = "timing run" if name == timing else name
+        if rec.stopped is not None:
+            key = (rec.stopped.message, rec.stopped.file, rec.stopped.line)
+            g = groups.setdefault(key, {**one(rec.stopped, f"{label}: run stopped"), "frames": []})
+            g["frames"].append(f"{label} (stopped after {len(rec.frames)} of {rec.frames_total})")
+        for fr in rec.frames:
+            if fr.error is None:
+                continue
+            key = (fr.error.message, fr.error.file, fr.error.line)
+            g = groups.setdefault(key, {**one(fr.error, f"{label} frame {fr.index}"), "frames": []})
+            g["frames"].append(f"{label} #{fr.index}")
+    out["frames"] = sorted(groups.values(), key=lambda g: -len(g["frames"]))[:6]
+    for pname, pr in evidence.probes.items():
+        if not pr.ok and pr.error is not None:
+            check = PROBE_CHECK.get(pname, pname)
+            out["probes"].setdefault(check, []).append(
+                one(pr.error, f"the grader's direct call of {pr.method or pname}()"))
+    return out
+
+
+def _box(results: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    for t in _tests(results):
+        if _check_id(t) == "box_filter":
+            b = ((t.get("extra_data") or {}).get("details") or {}).get("box") or {}
+            if b.get("min") and b.get("max"):
+                return np.asarray(b["min"], float), np.asarray(b["max"], float)
+    return np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
+
+
+def stage_counts(evidence, truths: dict[str, Any], box: tuple[np.ndarray, np.ndarray],
+                 timing: str | None) -> list[dict[str, Any]]:
+    """Point counts per frame: the input, inside the box, and each published cloud's topic."""
+    out = []
+    if evidence is None:
+        return out
+    lo, hi = box
+    for name, rec in evidence.recordings.items():
+        if name == timing:
+            continue
+        rt = truths.get(name)
+        inputs = {f.index: f for f in rt.frames} if rt else {}
+        topics = sorted({c.topic for fr in rec.frames for c in fr.clouds})
+        rows = []
+        for fr in rec.frames[:MAX_FRAMES]:
+            row: dict[str, Any] = {"frame": fr.index, "ok": fr.ok, "counts": {}}
+            src = inputs.get(fr.index)
+            if src is not None:
+                xyz = np.asarray(src.cloud.xyz)
+                fin = np.isfinite(xyz).all(axis=1)
+                row["input"] = int(fin.sum())
+                p = xyz[fin]
+                row["box"] = int((np.all(p >= lo, axis=1) & np.all(p <= hi, axis=1)).sum())
+            for t in topics:
+                clouds = fr.clouds_on(t)
+                if clouds:
+                    c = clouds[-1]
+                    row["counts"][t] = int(c.width * c.height) if c.cloud is not None else None
+            rows.append(row)
+        topics.sort(key=lambda t: -float(np.median([r["counts"].get(t) or 0 for r in rows] or [0])))
+        out.append({"recording": name, "topics": topics, "rows": rows,
+                    "more": max(0, len(rec.frames) - MAX_FRAMES), "total": rec.frames_total})
+    return out
+
+
+def timing_view(details: dict[str, Any]) -> dict[str, Any] | None:
+    """The lag check's chart: callback time per frame against the period, drops marked."""
+    durations = details.get("durations") or []
+    if not durations:
+        return None
+    sim = details.get("simulation") or {}
+    n = len(durations)
+    arrivals = sim.get("arrivals") or []
+    pos = {round(a, 4): i for i, a in enumerate(arrivals)}
+    dropped = sorted({pos[round(t, 4)] % n for t in sim.get("dropped_at") or [] if round(t, 4) in pos})
+    period = float(details.get("period") or sim.get("period") or 1.0)
+    ref = details.get("reference_durations")
+    chart = svg.timing_chart(durations, period, ref, dropped,
+                             "callback time per frame against the period at 0.5x")
+    return {"svg": Markup(chart), "period": period, "dropped": dropped,
+            "median_ms": float(np.median(durations)) * 1000.0,
+            "ref_median_ms": float(np.median(ref)) * 1000.0 if ref else None,
+            "processed": sim.get("processed_fraction"), "backlog_grows": sim.get("backlog_grows"),
+            "stretch": details.get("stretch"), "depth": details.get("depth")}
+
+
+def cylinder_plots(details: dict[str, Any]) -> list[dict[str, Any]]:
+    """Top-down plots per recording (small multiples, one per frame)."""
+    out = []
+    for rec, info in (details.get("recordings") or {}).items():
+        frames = info.get("frames") or []
+        # Frames with a miss or a false positive first: they are what a TA looks at.
+        order = sorted(frames, key=lambda f: (not (f.get("misses") or f.get("false_positives")),
+                                              f.get("frame", 0)))
+        shown = sorted(order[:MAX_PLOTS], key=lambda f: f.get("frame", 0))
+        xs = [v for f in frames for c in (f.get("truth") or []) + (f.get("detections") or [])
+              for v in [c.get("x")] if svg._finite(v)]
+        zs = [v for f in frames for c in (f.get("truth") or []) + (f.get("detections") or [])
+              for v in [c.get("z")] if svg._finite(v)]
+        span = (min(min(xs, default=0) - 0.3, -0.6), max(max(xs, default=0) + 0.3, 0.6),
+                0.0, max(max(zs, default=1.5) + 0.3, 1.0))
+        plots = []
+        for f in shown:
+            misses = set(f.get("misses") or [])
+            truth = [{**t, "missed": i in misses} for i, t in enumerate(f.get("truth") or [])]
+            plots.append({"frame": f.get("frame"), "error": f.get("error"),
+                          "svg": Markup(svg.topdown(truth, f.get("detections") or [],
+                                                    f"{rec} frame {f.get('frame')}", span)),
+                          "misses": len(misses), "fps": len(f.get("false_positives") or [])})
+        out.append({"recording": rec, "topic": info.get("topic"), "f1": info.get("f1"),
+                    "precision": info.get("precision"), "recall": info.get("recall"),
+                    "plots": plots, "more": max(0, len(frames) - len(shown))})
+    return out
+
+
+def _hsv(rgb: np.ndarray) -> tuple[float, float, float]:
+    h, s, v = colorsys.rgb_to_hsv(*[float(x) for x in rgb])
+    return h * 360.0, s, v
+
+
+def label_rows(details: dict[str, Any], truths: dict[str, Any], box) -> list[dict[str, Any]]:
+    """Each detected cylinder: mean colour of the input points inside it, HSV, label, truth."""
+    rows = []
+    lo, hi = box
+    for rec, info in (details.get("recordings") or {}).items():
+        rt = truths.get(rec)
+        inputs = {f.index: f for f in rt.frames} if rt else {}
+        for f in info.get("frames") or []:
+            truth = f.get("truth") or []
+            src = inputs.get(f.get("frame"))
+            for d in f.get("detections") or []:
+                if len(rows) >= 40:
+                    return rows
+                row = {"recording": rec, "frame": f.get("frame"), "label": d.get("label"),
+                       "source": d.get("label_source"), "x": d.get("x"), "z": d.get("z")}
+                mt = d.get("matched_to")
+                if mt is not None and mt < len(truth):
+                    row["truth"] = truth[mt].get("color")
+                elif d.get("false_positive"):
+                    row["truth"] = "(no cylinder there)"
+                if src is not None and src.cloud.rgb is not None and svg._finite(d.get("x"), d.get("z")):
+                    xyz = np.asarray(src.cloud.xyz)
+                    fin = np.isfinite(xyz).all(axis=1)
+                    r = float(d.get("r") or 0.055) + 0.01
+                    with np.errstate(invalid="ignore"):
+                        sel = fin & ((xyz[:, 0] - d["x"]) ** 2 + (xyz[:, 2] - d["z"]) ** 2 <= r * r)
+                        sel &= (xyz[:, 1] >= lo[1]) & (xyz[:, 1] <= hi[1])
+                    if sel.sum() >= 5:
+                        m = np.asarray(src.cloud.rgb)[sel].astype(float).mean(axis=0) / 255.0
+                        h, s, v = _hsv(m)
+                        row.update(rgb=[int(round(c * 255)) for c in m], h=h, s=s, v=v,
+                                   points=int(sel.sum()))
+                rows.append(row)
+    return rows
+
+
+def ros_topics(evidence, timing: str | None, period: float | None) -> dict[str, Any]:
+    """Topics the node published: type, messages per input cloud, rate at 0.5x, one summary."""
+    if evidence is None:
+        return {"topics": [], "subscriptions": [], "publishers": []}
+    stats: dict[str, dict[str, Any]] = {}
+    frames = 0
+    for name, rec in evidence.recordings.items():
+        if name == timing:
+            continue
+        for fr in rec.frames:
+            frames += 1
+            for p in fr.publishes:
+                st = stats.setdefault(p.topic, {"topic": p.topic, "type": p.type, "count": 0,
+                                                "summary": p.summary})
+                st["count"] += 1
+    rows = []
+    for st in sorted(stats.values(), key=lambda s: s["topic"]):
+        per = st["count"] / frames if frames else 0.0
+        summ = st["summary"] or {}
+        text = ", ".join(f"{k}: {_num(v)}" for k, v in list(summ.items())[:8]) if isinstance(
+            summ, dict) else str(summ)
+        rows.append({**st, "per_frame": per,
+                     "hz": per / period if period else None, "summary_text": text[:300]})
+    return {"topics": rows, "frames": frames, "subscriptions": list(evidence.subscriptions),
+            "publishers": list(evidence.publishers)}
+
+
+def deduction_view(results: dict[str, Any], sources: dict[str, str]) -> list[dict[str, Any]]:
+    """Each deduction with its findings and the student's lines around each."""
+    out = []
+    for d in (results.get("extra_data") or {}).get("deductions", []) or []:
+        ev = []
+        for e in d.get("evidence", []) or []:
+            ev.append({**e, "excerpt": excerpt(sources, e.get("file"), e.get("line"))})
+        out.append({**d, "evidence": ev})
+    return out
+
+
+def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, Any]:
+    """Everything the report shows that results.json alone does not hold.
+
+    Args:
+        results: The results document.
+        context: ``Pipeline.report_context()``.
+
+    Returns:
+        A JSON-able dict (SVG kept as strings) saved as ``report-data.json``.
+    """
+    from grader.checkoff.facts import extract_facts
+
+    ev = context.get("evidence")
+    truths = context.get("truths") or {}
+    sources = context.get("sources") or {}
+    timing = context.get("timing_recording")
+    public = bool(context.get("public_only"))
+    box = _box(results)
+    details = {_check_id(t): (t.get("extra_data") or {}).get("details") or {} for t in _tests(results)}
+    lag = timing_view(details.get("lag") or {})
+    facts = None
+    graded = (results.get("extra_data") or {}).get("graded_file")
+    if sources:
+        try:
+            facts = extract_facts(sources, graded)
+        except Exception:  # a report must not fail on an odd source file
+            facts = None
+    view: dict[str, Any] = {
+        "public_only": public,
+        "errors": _errors(ev, sources, timing),
+        "stages": stage_counts(ev, truths, box, timing),
+        "timing": lag,
+        "cylinders": cylinder_plots(details.get("cylinder_f1") or {}),
+        "labels": label_rows(details.get("cylinder_f1") or {}, truths, box),
+        "ros": ros_topics(ev, timing, lag["period"] if lag else None),
+        "truth_planes": _truth_planes(truths, public),
+        "sources_known": sorted(sources),
+        "scan_review": [
+            {**f, "excerpt": excerpt(sources, f.get("file"), f.get("line"))}
+            for f in (context.get("scan") or {}).get("review_findings", [])
+        ][:20],
+        "syntax_errors": [
+            {**f, "excerpt": excerpt(sources, f.get("file"), f.get("line"))}
+            for f in (context.get("scan") or {}).get("syntax_errors", [])
+        ][:5],
+        "deductions_src": deduction_view(results, sources),
+    }
+    thresholds = []
+    if facts is not None:
+        seen = set()
+        for t in facts.hue_tests:
+            for v in t["numbers"]:
+                if v not in seen:
+                    seen.add(v)
+                    thresholds.append({"value": v, "line": t["ref"].line})
+        view["hue_tests"] = [{"line": t["ref"].line, "text": t["ref"].text} for t in facts.hue_tests]
+    pts = [{"h": r["h"], "color": r.get("truth") if r.get("truth") in svg.COLORS else r.get("label"),
+            "label": r.get("label")} for r in view["labels"] if r.get("h") is not None]
+    view["hue_strip"] = Markup(svg.hue_strip(thresholds, pts)) if (thresholds or pts) else None
+    view["hue_thresholds"] = thresholds
+    view["plane_probe"] = (details.get("plane_removal") or {}).get("probe") or {}
+    return view
+
+
+def _truth_planes(truths: dict[str, Any], public: bool) -> dict[str, list[dict[str, Any]]]:
+    if public:
+        return {}
+    out: dict[str, list[dict[str, Any]]] = {}
+    for name, rt in truths.items():
+        rows = []
+        for ft in rt.frames[:MAX_FRAMES]:
+            if ft.truth is None:
+                continue
+            rows.append({"frame": ft.index, "planes": [
+                {"kind": p.kind, "coeffs": [round(float(c), 3) for c in p.coeffs]}
+                for p in ft.truth.planes]})
+        out[name] = rows
+    return out
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Markup):
+        return {"__svg__": str(x)}
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _unjson(x: Any) -> Any:
+    if isinstance(x, dict):
+        if set(x) == {"__svg__"}:
+            return Markup(x["__svg__"])
+        return {k: _unjson(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_unjson(v) for v in x]
+    return x
+
+
+# -- rendering ----------------------------------------------------------------------------------
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def page(results: dict[str, Any], view: dict[str, Any], out_dir: Path,
+         fault: str | None = None) -> str:
+    """The report's HTML from results and a context view."""
+    extra = results.get("extra_data", {}) or {}
+    cats = categories(results)
+    checks_by_id = {}
+    for c in cats:
+        for t in c["checks"]:
+            checks_by_id[_check_id(t)] = t
+    checkoff = extra.get("oral_checkoff")
+    tmpl = _env().get_template("report.html.j2")
+    return tmpl.render(
+        h=header(results), cats=cats, v=view, fault=fault, results=results, extra=extra,
+        review=extra.get("review") or [], check_id=_check_id, why=why_sentence,
+        deductions=view.get("deductions_src") or deduction_view(results, {}),
+        checkoff=checkoff, checkoff_sheet=(out_dir / "checkoff.html").exists(),
+        style=(TEMPLATES / "style.css").read_text(encoding="utf-8"),
+    )
+
+
+def render(results: dict[str, Any], context: dict[str, Any], out_dir: Path) -> Path:
+    """Write ``report.html`` (and the checkoff sheet and the data to re-render them).
+
+    Args:
+        results: The results document.
+        context: The pipeline's report context, or ``{"fault": traceback}``.
+        out_dir: The output folder.
+
+    Returns:
+        The report's path.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    context = context or {}
+    fault = context.get("fault")
+    if fault is None and (results.get("extra_data") or {}).get("grader_fault"):
+        fault = "\n".join((results.get("extra_data") or {}).get("grader_traceback") or []) or str(
+            results.get("output", ""))
+    view: dict[str, Any] = {} if fault else context_view(results, context)
+    _write(out_dir / REPORT_DATA, json.dumps(_jsonable(view), allow_nan=False))
+    if not fault:
+        try:
+            from grader.checkoff.questions import run_facts
+            from grader.checkoff.sheet import write_sheet
+
+            facts = run_facts(results, context)
+            _write(out_dir / CHECKOFF_DATA, json.dumps(_jsonable(facts), allow_nan=False))
+            if context.get("sources") and not context.get("public_only"):
+                write_sheet(results, facts, context["sources"], out_dir)
+        except GraderError as exc:
+            (out_dir / "checkoff-error.txt").write_text(str(exc), encoding="utf-8")
+    path = out_dir / "report.html"
+    _write(path, page(results, view, out_dir, fault))
+    return path
+
+
+def rerender(out_dir: Path) -> Path:
+    """Re-render ``report.html`` from ``results.json`` and the saved evidence view.
+
+    Args:
+        out_dir: A folder ``grader run`` wrote.
+
+    Returns:
+        The report's path.
+
+    Raises:
+        ReportError: There is no results.json.
+    """
+    out_dir = Path(out_dir)
+    try:
+        results = json.loads((out_dir / "results.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ReportError(f"{out_dir}: no readable results.json: {exc}") from exc
+    try:
+        view = _unjson(json.loads((out_dir / REPORT_DATA).read_text(encoding="utf-8")))
+    except (OSError, json.JSONDecodeError):
+        view = {}
+    extra = results.get("extra_data") or {}
+    fault = None
+    if extra.get("grader_fault"):
+        fault = "\n".join(extra.get("grader_traceback") or []) or str(results.get("output", ""))
+    view["deductions_src"] = _merge_deductions(results, view.get("deductions_src") or [])
+    path = out_dir / "report.html"
+    _write(path, page(results, view, out_dir, fault))
+    return path
+
+
+def _merge_deductions(results: dict[str, Any], saved: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    # Keep the saved source excerpts of deductions that are still there; add new ones bare.
+    by_id = {d.get("id"): d for d in saved}
+    out = []
+    for d in (results.get("extra_data") or {}).get("deductions", []) or []:
+        old = by_id.get(d.get("id"))
+        out.append({**d, "evidence": old["evidence"]} if old and d.get("id") != "oral_checkoff"
+                   else {**d, "evidence": [{**e, "excerpt": []} for e in d.get("evidence") or []]})
+    return out

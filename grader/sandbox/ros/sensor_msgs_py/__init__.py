@@ -1,0 +1,1 @@
+"""ROS 2 Humble ``sensor_msgs_py`` stand-in."""

@@ -1,0 +1,143 @@
+"""The sandboxed worker process: ``python -m grader.sandbox.worker JOB_DIR``."""
+
+from __future__ import annotations
+
+import faulthandler
+import json
+import os
+import signal
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+STANDIN = Path(__file__).resolve().parent / "ros"
+
+
+class _Events:
+    """The events file: one JSON object per line, flushed at once (a kill keeps the rest)."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+
+    def emit(self, ev: dict[str, Any]) -> None:
+        data = (json.dumps(ev, separators=(",", ":"), default=_fallback) + "\n").encode()
+        view = memoryview(data)
+        while view:
+            n = os.write(self.fd, view)
+            view = view[n:]
+
+
+def _fallback(v: Any) -> Any:
+    return repr(v)[:200]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run one worker attempt; never returns (leaves with ``os._exit``)."""
+    argv = sys.argv[1:] if argv is None else argv
+    jobdir = Path(argv[0]).resolve()
+    real_exit = os._exit
+    events = _Events(jobdir / "out" / "events.jsonl")
+    student_ran = False
+    try:
+        job = json.loads((jobdir / "job.json").read_text("utf-8"))
+        job["jobdir"] = str(jobdir)
+        resume_path = jobdir / "resume.json"
+        resume = json.loads(resume_path.read_text("utf-8")) if resume_path.exists() else {}
+        attempt = int(resume.get("attempt", 0))
+        _run(job, jobdir, resume, attempt, events, lambda: None)
+        student_ran = True
+    except BaseException as exc:  # noqa: BLE001 - report, then leave
+        try:
+            events.emit({"ev": "fatal", "message": f"{type(exc).__name__}: {exc}"[:2000],
+                         "traceback": traceback.format_exc()[-4000:],
+                         "student_ran": _STATE.get("student_ran", student_ran)})
+        except BaseException:  # noqa: BLE001
+            pass
+        real_exit(3)
+    real_exit(0)
+
+
+_STATE: dict[str, Any] = {}
+
+
+def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int,
+         events: _Events, _unused: Any) -> None:
+    # Our own imports first: everything the worker needs is loaded before the guards go up.
+    import ctypes  # noqa: F401 - loaded now so the student's import needs no dlopen
+    import random  # noqa: F401
+    import tempfile
+
+    import numpy as np
+
+    from grader.sandbox import driver as drv
+    from grader.sandbox import encode, guards, limits
+
+    # The worker was started in the job folder; that folder must not be importable.
+    sys.path[:] = [p for p in sys.path if p not in ("", str(jobdir), os.getcwd())]
+    sys.dont_write_bytecode = True
+    workspace = Path(job["workspace"]).resolve()
+    roots = [str(Path(r).resolve()) for r in job.get("import_roots", [])] or [str(workspace)]
+    sys.path[:0] = [*roots, str(STANDIN)]
+    import rclpy  # noqa: F401 - the stand-in, loaded before the guards
+    import rclpy._harness  # noqa: F401
+    import rclpy.node  # noqa: F401
+    import sensor_msgs.msg  # noqa: F401
+    import std_msgs.msg  # noqa: F401
+
+    out = jobdir / "out"
+    scratch = Path(job["scratch"])
+    fh = open(out / f"fault.{attempt}.txt", "w")  # noqa: SIM115 - lives as long as the process
+    faulthandler.enable(file=fh, all_threads=True)
+    faulthandler.register(signal.SIGUSR1, file=fh, all_threads=True, chain=False)
+    os.chdir(workspace)
+    tempfile.tempdir = str(scratch)
+    os.environ["TMPDIR"] = str(scratch)
+
+    notes: list[tuple[str, str]] = []
+    if job.get("drop_privileges", True) and os.geteuid() == 0:
+        why = limits.enter_network_namespace()
+        notes.append(("network", "network namespace: private (no interfaces up)" if why is None
+                      else f"network namespace not entered: {why}"))
+        readable = [Path(t["frames_dir"]) for t in job.get("frame_tasks", [])]
+        readable += [Path(r) for r in roots] + [STANDIN, jobdir / "probes"]
+        needed = [*readable, workspace, jobdir, Path(sys.executable), Path(sys.prefix),
+                  Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
+        notes += [("mounts", n) for n in limits.hide_paths(
+            [Path(p) for p in job.get("forbidden_paths", [])], needed)]
+        why = limits.drop_to_nobody(readable, [workspace, scratch, out])
+        notes.append(("privileges", "privileges dropped to nobody" if why is None
+                      else f"privileges not dropped: {why}"))
+    elif os.geteuid() == 0:
+        notes.append(("privileges", "privileges not dropped: drop_privileges is off"))
+    notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
+
+    g = guards.Guards(str(workspace), [*roots, str(workspace)], str(scratch), job.get("forbidden_paths", []),
+                      job.get("banned_modules", []), events.emit)
+    clock = guards.SimClock()
+    seeder = guards.Seeder()
+    seeder.seed(int(job["seed"]))
+    store = encode.ArrayStore(str(out), f"a{attempt}",
+                              int(job["limits"].get("output_mb", 256)) * 1024 * 1024)
+    store.harness = g.harness
+    d = drv.Driver(job, resume, attempt, g, clock, seeder, store, events.emit)
+    signal.signal(signal.SIGALRM, d._on_alarm)
+    # The student's atexit handlers never run: the worker leaves through os._exit.
+    clock.patch()
+    g.install()
+    events.emit({"ev": "hello", "attempt": attempt, "pid": os.getpid(),
+                 "uid": os.geteuid(), "python": sys.version.split()[0]})
+    for what, detail in notes:
+        events.emit({"ev": "guard", "what": what, "detail": detail, "file": None, "line": None,
+                     "blocked": False})
+
+    _STATE["student_ran"] = True
+    if not d.import_module():
+        events.emit({"ev": "done"})
+        return
+    d.construct()
+    d.run_rest()
+
+
+if __name__ == "__main__":
+    main()

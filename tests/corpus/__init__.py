@@ -1,0 +1,1 @@
+"""The corpus of broken, hostile and badly packaged submissions (issue 6)."""

@@ -1,0 +1,69 @@
+"""Run the real ``grader`` CLI in a subprocess, on a small rubric and recording set."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+RECORDINGS = REPO / "fixtures" / "recordings"
+SKELETON = REPO / "fixtures" / "submissions" / "skeleton" / "cylinder_node.py"
+REFERENCE = REPO / "reference" / "cylinder_node.py"
+
+# Fields that hold measured times: everything else in results.json must repeat exactly.
+TIMING_KEYS = {"execution_time", "seconds", "durations", "reference_durations", "simulation",
+               "reference_simulation", "wall_seconds", "stretch", "grader_traceback"}
+
+
+def small_rubric(tmp: Path, *, timing_frames: int = 2, **limits) -> Path:
+    """A copy of the bundled rubric with fewer timing frames (and optional limit overrides)."""
+    src = REPO / "rubrics" / "assignment1.yaml"
+    doc = yaml.safe_load(src.read_text())
+    doc["timing"]["frames"] = timing_frames
+    doc["limits"].update(limits)
+    doc["scan_rules"] = str(REPO / "rubrics" / doc["scan_rules"])
+    doc["questions"] = str(REPO / "rubrics" / doc["questions"])
+    out = tmp / "rubric.yaml"
+    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return out
+
+
+def bags(tmp: Path, names: list[str]) -> Path:
+    """A --bags folder holding copies of some bundled recordings with their truth."""
+    out = tmp / "bags"
+    out.mkdir(exist_ok=True)
+    for n in names:
+        shutil.copytree(RECORDINGS / n, out / n)
+        shutil.copy2(RECORDINGS / f"{n}.truth.json", out / f"{n}.truth.json")
+    return out
+
+
+def grader(*args: str, timeout: float = 900, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m grader.cli ARGS`` and return the completed process."""
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "grader.cli", *args], capture_output=True,
+                          text=True, timeout=timeout, env=e, cwd=REPO)
+
+
+def results(out: Path) -> dict:
+    return json.loads((out / "results.json").read_text())
+
+
+def strip_timing(doc):
+    """results.json without the fields that hold measured times."""
+    if isinstance(doc, dict):
+        return {k: strip_timing(v) for k, v in doc.items() if k not in TIMING_KEYS}
+    if isinstance(doc, list):
+        return [strip_timing(v) for v in doc]
+    return doc
+
+
+def scores(doc: dict) -> dict[str, float]:
+    return {t["tags"][1]: t["score"] for t in doc["tests"]}

@@ -1,0 +1,25 @@
+# fmt: off
+# ruff: noqa
+"""Throttles on wall-clock time, as some students do (at most one frame per 0.9 s)."""
+
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+
+class ThrottleNode(Node):
+    def __init__(self):
+        super().__init__("throttle")
+        self.last = 0.0
+        self.t0 = time.monotonic()
+        self.pub = self.create_publisher(String, "processed", 10)
+        self.create_subscription(PointCloud2, "/oakd/points", self.cb, 10)
+
+    def cb(self, msg):
+        now = time.time()
+        if now - self.last < 0.9:
+            return
+        self.last = now
+        self.pub.publish(String(data=f"{time.monotonic() - self.t0:.3f}"))

@@ -1,0 +1,378 @@
+"""rgb_to_hsv, colour labels and the pink bonus, on real numpy scenes and probe values."""
+
+from __future__ import annotations
+
+import colorsys
+import math
+
+import numpy as np
+import pytest
+from test_checks_planes import context, cylinder_marker, delete_all, frame_run, scene
+
+from grader.checks.labeling import (
+    HSV_ARRAYS,
+    HSV_MATRIX,
+    HSV_SCALAR,
+    color_labels,
+    hsv_probe_colors,
+    hsv_probes,
+    pink,
+    rgb_to_hsv,
+)
+from grader.checks.matching import color_of_rgb, name_color, read_label
+from grader.evidence import MarkerData, ProbeResult, StudentError
+
+HSV_PARAMS = {"samples": 1000, "hue_tolerance_deg": 0.5, "sv_tolerance": 0.005}
+LABEL_PARAMS = {"match_distance": 0.10, "accuracy_for_full": 0.9}
+PINK_PARAMS = {"fraction": 0.70, "match_distance": 0.10}
+COLORS = {
+    "red": (1.0, 0.0, 0.0, 1.0),
+    "green": (0.0, 1.0, 0.0, 1.0),
+    "blue": (0.0, 0.0, 1.0, 1.0),
+    "pink": (1.0, 0.4, 0.7, 1.0),
+}
+
+
+def skeleton_rgb_to_hsv(r, g, b):
+    """The skeleton's own implementation, verbatim in behaviour."""
+    mx, mn = max(r, g, b), min(r, g, b)
+    df = mx - mn
+    if mx == mn:
+        h = 0
+    elif mx == r:
+        h = (60 * ((g - b) / df) + 360) % 360
+    elif mx == g:
+        h = (60 * ((b - r) / df) + 120) % 360
+    else:
+        h = (60 * ((r - g) / df) + 240) % 360
+    return h, 0 if mx == 0 else df / mx, mx
+
+
+def _hsv_ctx(value, name: str = HSV_SCALAR, ok: bool = True, error=None, used: bool = True):
+    ft = scene()
+    probe = ProbeResult(name, "rgb_to_hsv", ok, value, error=error)
+    marks = [cylinder_marker(0.1, 1.2)] if used else []
+    return context([ft], [frame_run(ft, markers=marks)], probes={name: probe})
+
+
+def test_a_correct_conversion_the_node_never_uses_earns_nothing() -> None:
+    vals = [skeleton_rgb_to_hsv(*c) for c in _colors()]
+    res = rgb_to_hsv(_hsv_ctx(vals, used=False), HSV_PARAMS)
+    assert res.score == 0.0
+    assert "published no cylinder" in res.output
+
+
+def _colors():
+    return hsv_probe_colors(0, 1000)
+
+
+def test_skeleton_rgb_to_hsv_passes() -> None:
+    vals = [skeleton_rgb_to_hsv(*c) for c in _colors()]
+    res = rgb_to_hsv(_hsv_ctx(vals), HSV_PARAMS)
+    assert res.score == 1.0
+    assert "the skeleton's" in res.interpretations[0]["read_as"]
+
+
+def test_hue_in_unit_range_is_scaled_by_360() -> None:
+    vals = [colorsys.rgb_to_hsv(*c) for c in _colors()]
+    res = rgb_to_hsv(_hsv_ctx(vals), HSV_PARAMS)
+    assert res.score == 1.0
+    assert "scaled by 360" in res.output
+
+
+def test_opencv_180_and_255_is_read() -> None:
+    vals = []
+    for c in _colors():
+        h, s, v = colorsys.rgb_to_hsv(*c)
+        vals.append(
+            np.array([round(h * 180) % 180, round(s * 255), round(v * 255)], dtype=np.uint8)
+        )
+    res = rgb_to_hsv(_hsv_ctx(vals), HSV_PARAMS)
+    assert res.score == 1.0
+    assert "OpenCV" in res.output
+
+
+def test_vectorized_variants() -> None:
+    rgb = _colors()
+    hsv = np.array([skeleton_rgb_to_hsv(*c) for c in rgb], dtype=float)
+    assert rgb_to_hsv(_hsv_ctx(hsv, HSV_MATRIX), HSV_PARAMS).score == 1.0
+    res = rgb_to_hsv(_hsv_ctx((hsv[:, 0], hsv[:, 1], hsv[:, 2]), HSV_ARRAYS), HSV_PARAMS)
+    assert res.score == 1.0 and "three arrays" in res.output
+
+
+def test_wrong_green_branch_fails_with_worst_examples() -> None:
+    def buggy(r, g, b):
+        h, s, v = skeleton_rgb_to_hsv(r, g, b)
+        if g == max(r, g, b) and r != g:
+            h = (h - 120) % 360  # forgot the +120 offset
+        return h, s, v
+
+    res = rgb_to_hsv(_hsv_ctx([buggy(*c) for c in _colors()]), HSV_PARAMS)
+    assert res.score == 0.0
+    assert "Worst disagreements" in res.output
+    assert len(res.details["worst"]) == 5
+
+
+def test_grey_hue_is_free_even_nan() -> None:
+    vals = []
+    for c in _colors():
+        h, s, v = skeleton_rgb_to_hsv(*c)
+        vals.append((float("nan") if s == 0 else h, s, v))
+    assert rgb_to_hsv(_hsv_ctx(vals), HSV_PARAMS).score == 1.0
+
+
+def test_probe_error_goes_to_review() -> None:
+    err = StudentError(
+        "exception",
+        "TypeError: rgb_to_hsv() missing 2 required positional arguments",
+        "node.py",
+        40,
+    )
+    res = rgb_to_hsv(_hsv_ctx(None, ok=False, error=err), HSV_PARAMS)
+    assert res.score == 0.0 and res.review
+    assert "node.py:40" in res.output
+
+
+def test_hsv_probes_shape() -> None:
+    specs = hsv_probes(1, 1000)
+    assert [s.name for s in specs][0] == HSV_SCALAR
+    assert len(specs[0].calls) == 1000 and len(specs[0].calls[0]) == 3
+    assert specs[3].args[0].shape == (1000, 3)
+    assert np.array_equal(hsv_probe_colors(1, 1000), hsv_probe_colors(1, 1000))
+
+
+# ----------------------------------------------------------------------------- label reading
+
+
+def test_name_color_reads_names_inside_strings() -> None:
+    assert name_color("cyl_red_0") == ("red", None)
+    assert name_color("RedCylinder")[0] == "red"
+    assert name_color("GREEN")[0] == "green"
+    assert name_color("b")[0] == "blue"
+    assert name_color("cylinder_detected_3") == (
+        None,
+        None,
+    )  # 'red' inside 'detected' is not a name
+    assert name_color("magenta")[0] is None and name_color("magenta")[1]
+    assert name_color("red_or_green")[0] is None
+
+
+def test_color_of_rgb() -> None:
+    assert color_of_rgb((1.0, 0.0, 0.0))[0] == "red"
+    assert color_of_rgb((0.0, 255.0, 0.0))[0] == "green"
+    assert color_of_rgb((0.1, 0.2, 0.9))[0] == "blue"
+    assert color_of_rgb((1.0, 0.4, 0.7))[0] == "pink"
+    assert color_of_rgb((1.0, 0.0, 1.0))[0] is None  # magenta: not read
+    label, _how, confident = color_of_rgb((0.8, 0.64, 0.68))  # a measured washed-out red
+    assert not confident
+
+
+def _label_frames(
+    labeller, cyls=(("red", -0.3, 1.0), ("green", 0.3, 1.4), ("blue", 0.0, 1.8)), n=2
+):
+    frames = [scene(list(cyls), seed=i, index=i) for i in range(n)]
+    runs = []
+    for ft in frames:
+        ms = [delete_all()]
+        for i, c in enumerate(ft.truth.cylinders):
+            ms.extend(labeller(i, c))
+        runs.append(frame_run(ft, markers=ms))
+    return context(frames, runs)
+
+
+def test_labels_from_ns() -> None:
+    ctx = _label_frames(
+        lambda i, c: [
+            cylinder_marker(
+                c.center[0], c.center[2], ns=f"cyl_{c.color}_{i}", mid=i, color=(0.5, 0.5, 0.5, 1)
+            )
+        ]
+    )
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert res.score == pytest.approx(2.0)
+    assert "ns" in res.output
+
+
+def test_labels_from_text() -> None:
+    ctx = _label_frames(
+        lambda i, c: [
+            cylinder_marker(
+                c.center[0], c.center[2], mid=i, text=c.color.upper(), color=(0.5, 0.5, 0.5, 1)
+            )
+        ]
+    )
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert res.score == pytest.approx(2.0)
+    assert res.details["labels"][0]["source"] == "text"
+
+
+def test_labels_from_a_text_marker() -> None:
+    def lab(i, c):
+        x, z = c.center[0], c.center[2]
+        text = MarkerData(
+            "viz/labels",
+            "labels",
+            100 + i,
+            9,
+            0,
+            "",
+            (x + 0.02, -0.3, z),
+            (0, 0, 0, 1),
+            (0, 0, 0.1),
+            (1, 1, 1, 1),
+            f"{c.color} cylinder",
+        )
+        return [cylinder_marker(x, z, mid=i, color=(0.5, 0.5, 0.5, 1)), text]
+
+    res = color_labels(_label_frames(lab), LABEL_PARAMS)
+    assert res.score == pytest.approx(2.0)
+    assert res.details["labels"][0]["source"] == "text-marker"
+
+
+def test_labels_from_marker_colour_and_partial_credit() -> None:
+    def lab(i, c):
+        # Blue is labelled green: 2 of 3 right.
+        color = COLORS["green"] if c.color == "blue" else COLORS[c.color]
+        return [cylinder_marker(c.center[0], c.center[2], mid=i, color=color)]
+
+    res = color_labels(_label_frames(lab), LABEL_PARAMS)
+    assert res.score == pytest.approx(2.0 * (2 / 3) / 0.9, abs=1e-3)
+    assert "the blue cylinder labelled green" in res.output
+    assert res.details["labels"][0]["source"] == "colour"
+
+
+def test_label_is_judged_even_when_the_centre_is_off() -> None:
+    # 8 cm off: no detection credit, but the label is still checked (not charged twice).
+    ctx = _label_frames(
+        lambda i, c: [
+            cylinder_marker(c.center[0] + 0.08, c.center[2], mid=i, color=COLORS[c.color])
+        ]
+    )
+    assert color_labels(ctx, LABEL_PARAMS).score == pytest.approx(2.0)
+
+
+def test_magenta_goes_to_review() -> None:
+    ctx = _label_frames(
+        lambda i, c: [
+            cylinder_marker(
+                c.center[0], c.center[2], mid=i, color=(1.0, 0.0, 1.0, 1.0), ns="magenta"
+            )
+        ],
+        cyls=(("red", -0.3, 1.0),),
+    )
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert res.score == 0.0
+    assert res.review and "favour" in res.review[0]["why"]
+
+
+def test_read_label_order_prefers_ns_over_colour() -> None:
+    m = cylinder_marker(0.0, 1.0, ns="blue_cyl", color=COLORS["red"])
+    assert read_label(m, [])[:2] == ("blue", "ns")
+
+
+def test_no_detections_no_labels() -> None:
+    ctx = _label_frames(lambda i, c: [])
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert res.score == 0.0 and "no label could be checked" in res.output
+
+
+# ----------------------------------------------------------------------------- pink
+
+
+def _pink_ctx(pink_frames: int, n: int = 4):
+    frames = [scene([("red", -0.3, 1.0), ("pink", 0.3, 1.3)], seed=i, index=i) for i in range(n)]
+    runs = []
+    for k, ft in enumerate(frames):
+        ms = [delete_all()]
+        for i, c in enumerate(ft.truth.cylinders):
+            label = c.color if (c.color != "pink" or k < pink_frames) else "red"
+            ms.append(cylinder_marker(c.center[0], c.center[2], mid=i, color=COLORS[label]))
+        runs.append(frame_run(ft, markers=ms))
+    return context(frames, runs)
+
+
+def test_pink_bonus_earned_and_not() -> None:
+    assert pink(_pink_ctx(3), PINK_PARAMS).score == 1.0  # 75% >= 70%
+    res = pink(_pink_ctx(2), PINK_PARAMS)
+    assert res.score == 0.0 and "red ×2" in res.output
+
+
+def test_pink_never_detected() -> None:
+    frames = [scene([("pink", 0.3, 1.3)], seed=0)]
+    res = pink(context(frames, [frame_run(frames[0])]), PINK_PARAMS)
+    assert res.score == 0.0 and "never detected" in res.output
+
+
+def test_pink_absent_goes_to_review() -> None:
+    frames = [scene([("red", 0.3, 1.3)], seed=0)]
+    res = pink(context(frames, [frame_run(frames[0])]), PINK_PARAMS)
+    assert res.score == 0.0 and res.review
+
+
+def test_checks_are_deterministic() -> None:
+    a = color_labels(_pink_ctx(3), LABEL_PARAMS)
+    b = color_labels(_pink_ctx(3), LABEL_PARAMS)
+    assert a.output == b.output and a.score == b.score
+    assert not math.isnan(a.score)
+
+
+@pytest.mark.parametrize(
+    "check_id", ["plane_removal", "cylinder_f1", "rgb_to_hsv", "color_labels", "pink"]
+)
+def test_every_check_scores_zero_when_the_node_never_imported(check_id) -> None:
+    import json
+
+    import grader.checks.cylinders  # noqa: F401  (registers)
+    import grader.checks.labeling  # noqa: F401
+    import grader.checks.planes  # noqa: F401
+    from grader.checks.base import REGISTRY, CheckContext
+    from grader.evidence import RecordingTruth, RunEvidence
+
+    err = StudentError("exception", "SyntaxError: invalid syntax", "src/pkg/node.py", 12)
+    ctx = CheckContext(
+        run=RunEvidence(imported=False, import_error=err),
+        truths={"rec": RecordingTruth("rec", "", [scene()])},
+    )
+    res = REGISTRY[check_id](ctx, {})
+    assert res.score == 0.0 and res.id == check_id
+    assert "never ran" in res.output and "src/pkg/node.py:12" in res.output
+    json.dumps(res.details)
+
+
+@pytest.mark.parametrize(
+    "check_id", ["plane_removal", "cylinder_f1", "rgb_to_hsv", "color_labels", "pink"]
+)
+def test_every_check_survives_empty_evidence(check_id) -> None:
+    import grader.checks.cylinders  # noqa: F401
+    import grader.checks.planes  # noqa: F401
+    from grader.checks.base import REGISTRY, CheckContext
+    from grader.evidence import RunEvidence
+
+    res = REGISTRY[check_id](
+        CheckContext(run=RunEvidence(imported=True, constructed=True), truths={}), {}
+    )
+    assert res.score == 0.0
+    assert res.output
+
+
+def test_seed_mismatch_is_flagged_as_a_grader_fault() -> None:
+    vals = [skeleton_rgb_to_hsv(*c) for c in hsv_probe_colors(999, 1000)]
+    res = rgb_to_hsv(_hsv_ctx(vals), HSV_PARAMS)
+    assert res.score == 0.0
+    assert any("seed" in r["why"] for r in res.review)
+
+
+def test_washed_out_marker_colour_is_reviewed_but_a_clear_wrong_label_is_not() -> None:
+    measured_red = (0.80, 0.64, 0.69, 1.0)  # H ~340, S 0.2: the real red cylinder's mean colour
+    ctx = _label_frames(
+        lambda i, c: [cylinder_marker(c.center[0], c.center[2], mid=i, color=measured_red)],
+        cyls=(("red", -0.3, 1.0),),
+    )
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert res.score == 0.0 and res.review
+    ctx = _label_frames(
+        lambda i, c: [cylinder_marker(c.center[0], c.center[2], mid=i, color=COLORS["blue"])],
+        cyls=(("red", -0.3, 1.0),),
+    )
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert res.score == 0.0 and not res.review
