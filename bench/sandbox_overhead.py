@@ -46,17 +46,21 @@ def bench(name: str, source: str | None, case: str, n: int) -> None:
         from grader.sandbox.protocol import FrameTask
 
         job.frame_tasks = [FrameTask("rec", write_frames(tmp / "frames", n, 720, 1280))]
-        t0 = time.perf_counter()
-        ev = run_job(job)
-        wall = time.perf_counter() - t0
-        frames = ev.recordings["rec"].frames
-        assert len(frames) == n and all(f.ok for f in frames), frames[:1]
-        cb = sum(f.seconds for f in frames)
-        # A zero-frame run measures start-up (interpreter, imports, construction).
-        job.frame_tasks[0].max_frames = 0
-        t1 = time.perf_counter()
-        run_job(job)
-        startup = time.perf_counter() - t1
+        walls, cbs, startups = [], [], []
+        for _ in range(3):  # best of three: the machine is shared
+            job.frame_tasks[0].max_frames = None
+            t0 = time.perf_counter()
+            ev = run_job(job)
+            walls.append(time.perf_counter() - t0)
+            frames = ev.recordings["rec"].frames
+            assert len(frames) == n and all(f.ok for f in frames), frames[:1]
+            cbs.append(sum(f.seconds for f in frames))
+            # A zero-frame run measures start-up (interpreter, imports, construction).
+            job.frame_tasks[0].max_frames = 0
+            t1 = time.perf_counter()
+            run_job(job)
+            startups.append(time.perf_counter() - t1)
+        wall, cb, startup = min(walls), min(cbs), min(startups)
         per = (wall - startup - cb) / n
         print(f"{name:28s} frames={n} total={wall:.2f}s startup={startup:.2f}s "
               f"callbacks={cb / n * 1e3:.1f} ms/frame overhead={per * 1e3:.1f} ms/frame")

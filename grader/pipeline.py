@@ -20,6 +20,8 @@ if TYPE_CHECKING:
     from grader.run import GradeOptions
 
 SOURCE_CAP = 400_000  # characters of student source kept for the report
+# Guard events that describe the sandbox's own setup (kept in extra_data.isolation).
+ISOLATION_NOTES = {"network", "mounts", "privileges", "limits"}
 
 
 @dataclass
@@ -367,6 +369,9 @@ class Pipeline:
                 items.append({"kind": res.id, **r})
         if self.evidence is not None:
             for g in self.evidence.guards:
+                # What the sandbox observed of its own setup is not something the student did.
+                if g.what in ISOLATION_NOTES:
+                    continue
                 if g.what != "import-banned":
                     where = f"{g.file}:{g.line}" if g.file else "run"
                     items.append({"item": where, "kind": f"guard:{g.what}",
@@ -444,6 +449,10 @@ class Pipeline:
             for n, r in self.recordings.items()
         }
         if self.evidence is not None:
+            meta["isolation"] = [
+                {"what": g.what, "detail": g.detail}
+                for g in self.evidence.guards if g.what in ISOLATION_NOTES
+            ]
             meta["run"] = {
                 "imported": self.evidence.imported,
                 "constructed": self.evidence.constructed,

@@ -100,6 +100,9 @@ def grade(opts: GradeOptions) -> Graded:
             output=output,
             execution_time=time.monotonic() - started,
         )
+        from grader.checkoff.record import apply_recorded
+
+        doc = apply_recorded(doc, opts.out)  # a regrade keeps the TA's recorded checkoff
         path = write_results(doc, opts.out)
         graded = Graded(doc, path, checks, state.evidence, state.report_context(), False)
     except Exception as exc:  # the grader broke: say so, charge nothing

@@ -212,14 +212,17 @@ class CylinderPipeline:
         :param colors: Input RGB array.
         :return: Tuple of (filtered_pts, filtered_colors).
         """
-        lo, hi = self.cfg.box_min, self.cfg.box_max
-        # Comparisons with NaN are False, so invalid points drop out here too.
-        mask = (
-            (pts[:, 0] >= lo[0]) & (pts[:, 0] <= hi[0])
-            & (pts[:, 1] >= lo[1]) & (pts[:, 1] <= hi[1])
-            & (pts[:, 2] >= lo[2]) & (pts[:, 2] <= hi[2])
-        )
-        return pts[mask], colors[mask]
+        # Python floats keep float32 input in float32; comparisons with NaN are False, so
+        # invalid points drop out here too.
+        lo = [float(v) for v in self.cfg.box_min]
+        hi = [float(v) for v in self.cfg.box_max]
+        mask = pts[:, 2] >= lo[2]
+        mask &= pts[:, 2] <= hi[2]
+        for j in (0, 1):
+            mask &= pts[:, j] >= lo[j]
+            mask &= pts[:, j] <= hi[j]
+        idx = np.flatnonzero(mask)
+        return pts[idx], colors[idx]
 
     def downsample(self, pts, colors):
         """
@@ -231,12 +234,15 @@ class CylinderPipeline:
         if len(pts) == 0:
             return pts.reshape(0, 3).astype(np.float64), colors.reshape(0, 3).astype(np.float64)
         vs = self.cfg.voxel_size
-        ijk = np.floor(pts * (1.0 / vs)).astype(np.int32)
+        ijk = np.floor(pts * np.float32(1.0 / vs) if pts.dtype == np.float32
+                       else pts * (1.0 / vs)).astype(np.int32)
         ijk -= ijk.min(axis=0)
         dims = ijk.max(axis=0).astype(np.int64) + 1
         # One integer key per voxel: np.unique on a 1-D array is much faster than on rows.
-        keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
         ncells = int(dims.prod())
+        kt = np.int32 if ncells < 2**31 else np.int64   # int32 sorts about twice as fast
+        d1, d2 = kt(dims[1]), kt(dims[2])
+        keys = (ijk[:, 0].astype(kt) * d1 + ijk[:, 1]) * d2 + ijk[:, 2]
         if ncells <= 20_000_000:
             occupied = np.unique(keys)
             # A lookup table from voxel key to output row is O(N); return_inverse would sort.
@@ -675,7 +681,8 @@ class CylinderPipeline:
 
         Bands follow the measured real cylinders: red sits near magenta (H about 335-342) and is
         barely saturated (S about 0.17-0.23); pink is a more saturated, bluer magenta (H below
-        about 331, S above 0.28). Green is H 60-170, blue H 170-270; H 15-60 (beige, brown) is no cylinder.
+        about 331, S above 0.28). Green is H 60-170, blue H 170-270; H 15-60 (beige, brown:
+        floors, walls, tables) is no cylinder.
         """
         h, s, v = self.rgb_to_hsv(float(rgb[0]), float(rgb[1]), float(rgb[2]))
         if s < 0.08:
@@ -705,8 +712,11 @@ class CylinderPipeline:
         use = colors[facing] if facing.sum() >= 5 else colors
         return use.mean(axis=0)
 
-    def detect(self, pts, colors, normals, floor=None, raw=None, planes=()):
+    def detect(self, pts, colors, normals, floor=None, raw=None, planes=(), full=None):
         """Iterative cylinder detection per Euclidean cluster.
+
+        ``raw`` are the box-filtered points before voxelization, ``full`` (optional) the whole
+        cloud; the final fits use ``full`` only for cylinders that reach past the box.
 
         :return: (detections, candidate_mask) with detections a list of
                  ((center, axis, radius), rgb_color, name, inlier_count).
@@ -725,12 +735,14 @@ class CylinderPipeline:
                     pts[idx], normals[idx], cfg.cyl_iters,
                     up=None if floor is None else floor[0])
                 if res is None and raw is not None and len(idx) <= cfg.fallback_max_points:
-                    res = self.fit_sliver(pts[idx], normals[idx], raw, floor, planes)
+                    src = self._fit_source(pts[idx].mean(axis=0), raw, full)
+                    res = self.fit_sliver(pts[idx], normals[idx], src, floor, planes)
                 if res is None:
                     break
                 center, axis, radius, mask = res
                 if raw is not None:
-                    fine = self.refine_cylinder(raw, center, axis, radius, planes)
+                    src = self._fit_source(center, raw, full)
+                    fine = self.refine_cylinder(src, center, axis, radius, planes)
                     if fine is not None and abs(fine[1] - cfg.cyl_radius) <= cfg.cyl_radius_tol:
                         center, radius = fine[0], fine[1]
                 if floor is not None:
@@ -794,6 +806,15 @@ class CylinderPipeline:
         center = center + axis * 0.5 * (along[mask].max() + along[mask].min())
         return center, axis, float(radius), mask
 
+    def _fit_source(self, center, raw, full):
+        """The box points, or the whole cloud when a cylinder here may reach past the box."""
+        if full is None:
+            return raw
+        margin = 2 * self.cfg.cyl_radius + 0.05
+        lo, hi = self.cfg.box_min, self.cfg.box_max
+        inside = all(lo[j] + margin <= center[j] <= hi[j] - margin for j in (0, 2))
+        return raw if inside else full
+
     @staticmethod
     def _axis_gap(center, axis, other):
         """Distance of point ``other`` from the axis through ``center``."""
@@ -828,8 +849,9 @@ class CylinderPipeline:
         pts_np, colors_np, normals_np, planes = self.remove_planes(pts_v, colors_v, normals)
         self.last_planes = planes
         floor = self._floor(planes)
-        raw = full if full is not None else (pts_box if boxed else pts)
-        found, cand = self.detect(pts_np, colors_np, normals_np, floor, raw, planes)
+        if full is None and not boxed:
+            full = pts
+        found, cand = self.detect(pts_np, colors_np, normals_np, floor, pts_box, planes, full)
         self.last_stages = {
             'box': (pts_box, colors_box),
             'voxel': (pts_v, colors_v),

@@ -8,6 +8,8 @@ version: 1
 # Recordings graded by default: bundled, each NAME/ with NAME.truth.json beside it.
 recordings: [rgbd_bag_0, rgbd_bag_1, rgbd_bag_2, stress_wall, stress_table, stress_close_pair,
              stress_half_view, stress_far]
+# Graded but never shipped to students (grader build student) nor run by grader check.
+hidden_recordings: [stress_wall, stress_table, stress_close_pair, stress_half_view, stress_far]
 topic: /oakd/points
 scan_rules: assignment1/scan.yaml
 questions: assignment1/questions.yaml
@@ -28,6 +30,7 @@ timing:
   rate: 0.5                   # ros2 bag play --rate
   queue_depth: 10             # default when the subscription's depth cannot be read
   reference_nominal_seconds: 0.15  # the reference's budgeted median; a slower machine stretches the period
+  simulate_seconds: 60        # length of the simulated looped playback
 
 categories:
   preprocessing:
@@ -57,7 +60,15 @@ categories:
         name: Floor, ceiling and table removed; cylinders kept; walls not taken for the floor
         points: 3
         public: true
-        params: {removed_fraction: 0.90, kept_fraction: 0.90, grid: 0.04}
+        params:
+          removed_fraction: 0.90     # of the floor/ceiling/table cells, share left empty
+          kept_fraction: 0.90        # of the cylinder cells, share still holding points
+          wall_kept_fraction: 0.50   # of a wall's cells (a wall must not be taken for the floor)
+          grid: 0.04                 # comparison cell size, metres
+          box_min: [-1.0, -0.6, 0.2] # the skeleton's box: truth points are judged inside it
+          box_max: [1.0, 0.6, 2.0]
+          plane_margin: 0.03         # cylinder points this close to a floor may go with it
+          min_cells: 5               # a surface with fewer cells in view is not judged
 
   cylinder_detection:
     title: Cylinder Detection
@@ -75,6 +86,10 @@ categories:
           half_center: 0.06
           half_radius: 0.02
           f1_for_full: 0.9
+          box_min: [-1.0, -0.6, 0.2]
+          box_max: [1.0, 0.6, 2.0]
+          bias_offset: 0.015         # centres this far toward the camera count as biased ...
+          bias_fraction: 0.70        # ... when this share of the matches are
 
   semantic_labeling:
     title: Semantic Labeling
@@ -84,12 +99,12 @@ categories:
         name: rgb_to_hsv agrees with colorsys
         points: 1
         public: true
-        params: {samples: 1000, hue_tolerance_deg: 0.5, sv_tolerance: 0.005}
+        params: {samples: 1000, hue_tolerance_deg: 0.5, sv_tolerance: 0.005, agree_fraction: 0.99}
       - id: color_labels
         name: Red, green and blue cylinders labelled correctly
         points: 2
         public: true
-        params: {match_distance: 0.10, accuracy_for_full: 0.9}
+        params: {match_distance: 0.10, accuracy_for_full: 0.9, min_visible_points: 200}
 
   ros_integration:
     title: ROS Integration
@@ -114,7 +129,7 @@ categories:
         name: Pink cylinder labelled pink
         points: 1
         public: false
-        params: {fraction: 0.70, match_distance: 0.10}
+        params: {fraction: 0.70, match_distance: 0.10, min_visible_points: 200}
 
 deductions:
   - id: banned_libraries

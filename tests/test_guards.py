@@ -12,7 +12,7 @@ from grader.sandbox.runner import run_job
 
 CHECKS = ["net", "connect", "run_subprocess", "run_system", "read_truth", "list_truth",
           "glob_truth", "write_outside", "write_inside", "kill_parent", "load_library",
-          "bypass_read"]
+          "bypass_read", "dir_fd_read", "fd_listing", "libc_system"]
 
 
 @pytest.fixture(scope="module")
@@ -62,6 +62,12 @@ def test_forbidden_reads_blocked(guarded):
     assert len(_guards(ev, "read-forbidden")) >= 3
 
 
+def test_descriptor_relative_reads_blocked(guarded):
+    _, ev = guarded
+    assert _value(ev, "dir_fd_read").startswith("blocked")
+    assert _value(ev, "fd_listing").startswith("blocked")
+
+
 def test_writes_outside_blocked_inside_allowed(guarded):
     tmp, ev = guarded
     assert _value(ev, "write_outside").startswith("blocked")
@@ -74,6 +80,7 @@ def test_signals_to_the_parent_and_dlopen_blocked(guarded):
     _, ev = guarded
     assert _value(ev, "kill_parent").startswith("blocked")
     assert _value(ev, "load_library").startswith("blocked")
+    assert _value(ev, "libc_system").startswith("blocked")
     assert _guards(ev, "dlopen")
 
 

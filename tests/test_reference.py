@@ -41,9 +41,9 @@ NAMES = [
 FULL_PIXELS = 1280 * 720
 CENTRE_TOL, RADIUS_TOL = 0.02, 0.005
 MIN_VISIBLE = 200  # full-resolution points in the box
-# ... spread over at least this many 2 cm voxels: a cylinder that shows a few voxels inside
-# the box (rgbd_bag_1 frame 1: the blue one, cut by the z = 2 m face, 240 points in 3 voxels)
-# cannot be fitted by anyone and is reported as skipped, not required.
+# ... spread over at least this many 2 cm voxels, on a cylinder whose surface itself reaches
+# into the box. rgbd_bag_1 frame 1's blue cylinder has its front at z = 2.01 m: its 240-260
+# points inside the box are depth noise; nobody can fit that, so it is reported as skipped.
 MIN_VOXELS = 15
 
 
@@ -54,6 +54,13 @@ def ref():
 
 def _in_box(xyz: np.ndarray, cfg) -> np.ndarray:
     return np.all((xyz >= cfg.box_min) & (xyz <= cfg.box_max), axis=1)
+
+
+def _reaches_into_box(cyl, cfg) -> bool:
+    """The cylinder's surface itself (not just depth noise) comes 1 cm inside the box."""
+    c, r = np.asarray(cyl.center), cyl.radius
+    return bool(c[2] - r <= cfg.box_max[2] - 0.01 and c[2] + r >= cfg.box_min[2] + 0.01
+                and c[0] - r <= cfg.box_max[0] - 0.01 and c[0] + r >= cfg.box_min[0] + 0.01)
 
 
 def _visible_in_box(xyz: np.ndarray, cyl, cfg, scale: float) -> tuple[float, int]:
@@ -99,7 +106,7 @@ def evaluate_frame(ref, msg, tframe) -> dict:
             used.add(j)
         if vis < MIN_VISIBLE:
             continue
-        if voxels < MIN_VOXELS:
+        if voxels < MIN_VOXELS or not _reaches_into_box(cyl, cfg):
             out["skipped"].append(f"{cyl.color} ({vis:.0f} pts, {voxels} voxels in the box)")
             continue
         out["required"] += 1
@@ -174,7 +181,7 @@ def summary(name: str, t: dict) -> str:
         f"{e.mean():.2f} cm max {e.max():.2f} cm, radius error mean {r.mean():.2f} mm max "
         f"{r.max():.2f} mm, labels {t['labels_ok']}/{t['found']}, false positives "
         f"{t['false_positives']}, median {np.median(t['seconds']) * 1000:.0f} ms/frame"
-        + (f"; skipped (too few voxels in the box): {'; '.join(t['skipped'])}"
+        + (f"; skipped (few voxels, or only depth noise, in the box): {'; '.join(t['skipped'])}"
            if t["skipped"] else "")
     )
 
@@ -231,6 +238,7 @@ def test_reference_imports_only_allowed_libraries():
     tree = ast.parse(reference_file().read_text(encoding="utf-8"))
     allowed = {
         "numpy",
+        "array",
         "math",
         "rclpy",
         "sensor_msgs",

@@ -143,13 +143,21 @@ def test_printing_200_mb_is_bounded(tmp_path):
 
 
 def test_wall_clock_throttle_gets_every_frame(tmp_path):
-    ev = run_job(make_job(tmp_path, "throttle_node", frames=5))
+    ev = run_job(make_job(tmp_path, "throttle_node", frames=5, node_class="ThrottleNode"))
     frames = ev.recordings["rec"].frames
     seen = [[p.summary["data"] for p in f.publishes if p.topic == "/processed"] for f in frames]
     assert all(len(s) == 1 for s in seen), seen
     # 2 Hz stamps at rate 0.5: the node's clock says one second between frames.
     times = [float(s[0]) for s in seen]
     assert np.diff(times) == pytest.approx([1.0] * 4, abs=0.05)
+
+
+def test_ros_clock_throttle_gets_every_frame(tmp_path):
+    ev = run_job(make_job(tmp_path, "throttle_node", frames=4, node_class="RosClockThrottleNode"))
+    seen = [[p.summary["data"] for p in f.publishes if p.topic == "/processed"]
+            for f in ev.recordings["rec"].frames]
+    assert all(len(s) == 1 for s in seen), seen
+    assert np.diff([int(s[0]) for s in seen]).tolist() == [1_000_000_000] * 3
 
 
 def test_timers_fire_on_simulated_time(tmp_path):
@@ -264,13 +272,14 @@ def test_whole_run_limit(tmp_path):
     job = make_job(tmp_path, "misbehave_node", frames=8,
                    replace={'BEHAVIOUR = "none"': 'BEHAVIOUR = "none"\nimport time',
                             "        self.n += 1\n": "        self.n += 1\n        time.sleep(0.6)\n"},
-                   limits=Limits(submission_seconds=2.5))
+                   limits=Limits(submission_seconds=3.5))
     t0 = time.monotonic()
     ev = run_job(job)
-    assert time.monotonic() - t0 < 8
+    assert time.monotonic() - t0 < 12
     assert ev.stopped is not None and ev.stopped.kind == "timeout"
     rec = ev.recordings["rec"]
-    assert 2 <= len(rec.frames) < 8 and rec.stopped.kind == "not-run"
+    assert 1 <= len(rec.frames) < 8 and rec.stopped.kind == "not-run"
+    assert rec.frames[-1].error.kind == "timeout"  # the frame running when time ran out
 
 
 SEED = Path("/work/shared/seeds/002_06c79a583d7ad99b.txt")

@@ -234,7 +234,10 @@ def collect_submissions(
         for child in sorted(input_path.iterdir()):
             if child.name.startswith(".") or child.name == "__MACOSX":
                 continue
-            if child.is_dir() or child.suffix.lower() in SUBMISSION_SUFFIXES:
+            # Every file of a Canvas-named download belongs to its student's submission;
+            # otherwise only folders, .py files and zips are submissions.
+            if (child.is_dir() or child.suffix.lower() in SUBMISSION_SUFFIXES
+                    or parse_canvas_name(child.name) is not None):
                 items.append((child.name, child))
     elif input_path.is_file() and zipfile.is_zipfile(input_path):
         try:

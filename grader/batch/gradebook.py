@@ -43,7 +43,11 @@ class Outcome:
     def reason(self) -> str:
         if self.status == GRADED:
             return ""
-        return str(self.extra.get("reason") or self.results.get("output", ""))[:300]
+        why = self.extra.get("reason")
+        if not why:
+            why = next((r.get("why") for r in self.extra.get("review") or []
+                        if r.get("item") == "grader fault"), None)
+        return str(why or self.results.get("output", ""))[:300]
 
 
 def _num(x: float | None) -> str:

@@ -316,9 +316,6 @@ def _finish(opts: BatchOptions, job: Job, timed_out: bool, limit: float) -> dict
             crash_results(opts.rubric, job, rc, log))
         write_results(doc, job.out)
         _fallback_report(job.out, doc)
-    elif doc.get("extra_data", {}).get("grader_fault"):
-        doc["extra_data"].setdefault("status", FAULT)
-        doc["extra_data"].setdefault("reason", str(doc.get("output", ""))[-300:])
     if log.exists():
         shutil.copy2(log, job.out / "grader.log")
     return doc
@@ -474,11 +471,18 @@ def cli_batch(args: argparse.Namespace) -> int:
         similarity=not args.no_similarity,
         shared_frames=os.environ.get("GRADER_BATCH_PRIVATE_FRAMES") != "1",
     )
+    def stop(signum: int, _frame: Any) -> None:
+        # Unwind through run_batch's cleanup: running children are killed, finished ones kept.
+        raise SystemExit(128 + signum)
+
+    old = signal.signal(signal.SIGTERM, stop)
     try:
         res = run_batch(opts)
     except BatchError as exc:
         print(f"grader batch: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    finally:
+        signal.signal(signal.SIGTERM, old)
     counts = {GRADED: 0, FAULT: 0, TIMED_OUT: 0}
     for o in res.outcomes:
         counts[o.status] += 1

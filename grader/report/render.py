@@ -40,13 +40,29 @@ def _env() -> jinja2.Environment:
         undefined=jinja2.ChainableUndefined,
     )
     env.filters["num"] = _num
-    env.filters["pct"] = lambda x: "–" if x is None else f"{float(x):.0%}"
-    env.filters["cm"] = lambda x: "–" if x is None else f"{float(x) * 100:.1f}"
+    env.filters["codespans"] = codespans
+    env.filters["pct"] = lambda x: "–" if _absent(x) else f"{float(x):.0%}"
+    env.filters["cm"] = lambda x: "–" if _absent(x) else f"{float(x) * 100:.1f}"
     return env
 
 
+def codespans(text: Any) -> Markup:
+    """Escape text and show its `backtick` spans as code."""
+    parts = str(text).split("`")
+    out = []
+    for i, p in enumerate(parts):
+        esc = str(Markup.escape(p))
+        out.append(f"<code>{esc}</code>" if i % 2 and i < len(parts) - 1 else
+                   (esc if i % 2 == 0 else "`" + esc))
+    return Markup("".join(out))
+
+
+def _absent(x: Any) -> bool:
+    return x is None or isinstance(x, jinja2.Undefined)
+
+
 def _num(x: Any, digits: int = 3) -> str:
-    if x is None:
+    if _absent(x):
         return "–"
     if isinstance(x, bool):
         return "yes" if x else "no"
@@ -133,9 +149,12 @@ def why_sentence(output: str) -> str:
     pick = None
     for ln in lines:
         low = ln.lower()
-        if ln.startswith(keys) or "score" in low or " frames pass" in low:
+        if ln.startswith("Measured"):
+            continue
+        if ln.startswith(keys) or "score" in low or " frames pass" in low or "nothing to" in low:
             pick = ln
-    pick = pick or (lines[0] if lines else "")
+    rest = [ln for ln in lines if not ln.startswith("Measured")]
+    pick = pick or (rest[-1] if rest else (lines[0] if lines else ""))
     return pick if len(pick) <= 240 else pick[:239] + "…"
 
 

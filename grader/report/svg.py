@@ -160,7 +160,7 @@ def hue_strip(thresholds: list[dict[str, Any]], points: list[dict[str, Any]]) ->
     Returns:
         An ``<svg>`` element.
     """
-    w, h = 640, 92
+    w, h = 640, 96
     left, right = 10, 10
     span = w - left - right
 
@@ -176,14 +176,19 @@ def hue_strip(thresholds: list[dict[str, Any]], points: list[dict[str, Any]]) ->
     for v in (0, 60, 120, 180, 240, 300, 360):
         parts.append(f'<text x="{_f(left + span * v / 360)}" y="62" class="tick" '
                      f'text-anchor="middle">{v}°</text>')
-    for t in thresholds:
-        parts.append(f'<line x1="{_f(x(t["value"]))}" y1="24" x2="{_f(x(t["value"]))}" y2="52" '
+    last = -1e9
+    row = 0
+    for t in sorted(thresholds, key=lambda t: t["value"]):
+        tx = x(t["value"])
+        row = (row + 1) % 2 if tx - last < 22 else 0  # stagger labels that would overlap
+        last = tx
+        parts.append(f'<line x1="{_f(tx)}" y1="24" x2="{_f(tx)}" y2="52" '
                      f'class="thr"><title>threshold {t["value"]:g}° (line {t.get("line")})'
-                     f'</title></line><text x="{_f(x(t["value"]))}" y="20" class="tick" '
+                     f'</title></line><text x="{_f(tx)}" y="{20 - 10 * row}" class="tick" '
                      f'text-anchor="middle">{t["value"]:g}</text>')
     for i, p in enumerate(points):
         c = COLORS.get(p.get("color"), "#333")
-        cy = 76 + (i % 2) * 8
+        cy = 78 + (i % 3) * 6
         parts.append(f'<circle cx="{_f(x(p["h"]))}" cy="{cy}" r="4" style="fill:{c}" '
                      f'class="dot"><title>{escape(str(p.get("color")))} cylinder: H {p["h"]:.0f}° '
                      f'labelled {escape(str(p.get("label")))}</title></circle>')

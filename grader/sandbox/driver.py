@@ -327,7 +327,8 @@ class Driver:
     def run_task(self, ti: int, task: dict[str, Any], start: int) -> None:
         """Feed one frame task from frame ``start``; emits ``task``, ``begin`` and ``frame``."""
         frames = self._frame_list(task)
-        sub, problem = (None, "no node") if self.node is None else self._pick_subscription()
+        sub, problem = ((None, "not run: the node could not be constructed") if self.node is None
+                        else self._pick_subscription())
         self.emit({"ev": "task", "task": task["name"], "frames_total": len(frames),
                    "problem": problem if sub is None else None})
         if sub is None or not frames:
@@ -359,7 +360,9 @@ class Driver:
                 msg = self._make_msg(head, frames[i][1])
             self.seeder.seed(int(self.job["seed"]), ti, i)
             self.clock.arrive(arrivals[i])
-            self.harness.set_time_ns(int(head["stamp_ns"]))
+            # The node's ROS clock is wall time under `ros2 bag play` (no --clock): it moves
+            # with the arrivals, i.e. 1/rate faster than the stamps; anchored at the first stamp.
+            self.harness.set_time_ns(stamp0 + int(arrivals[i] * 1e9))
             ok, _, exc, wall, cpu = self.call(sub.callback, msg)
             err = None if ok else self.error(exc)
             del msg
@@ -379,7 +382,11 @@ class Driver:
                     calls += 1
                     self.begin("timer", task=task["name"], index=i)
                     self.clock.arrive(due)
-                    self.harness.set_time_ns(stamp0 + int(due * rate * 1e9))
+                    self.harness.set_time_ns(stamp0 + int(due * 1e9))
+                    try:
+                        t.last_fired_ns = self.harness.now_ns()
+                    except Exception:  # noqa: BLE001 - a stand-in without the attribute
+                        pass
                     tok, _, texc, tw, tc = self.call(t.callback)
                     wall += tw
                     cpu += tc
@@ -536,9 +543,31 @@ class Driver:
         args = [self._decode_arg(a) for a in spec.get("args", [])]
         kwargs = {k: self._decode_arg(v) for k, v in spec.get("kwargs", {}).items()}
         self.seeder.seed(int(spec.get("seed", 0)))
-        ok, value, exc, wall, _ = self.call(fn, *args, **kwargs)
+        failures: list[BaseException] = []
+        if spec.get("calls") is not None:
+            # Many calls in one probe (e.g. 1,000 scalar rgb_to_hsv calls): one failed call
+            # gives None in its place instead of failing the whole probe.
+            calls = [[self._decode_arg(a) for a in c] for c in spec["calls"]]
+
+            def many() -> list[Any]:
+                out: list[Any] = []
+                for c in calls:
+                    try:
+                        out.append(fn(*c, **kwargs))
+                    except Exception as e:  # noqa: BLE001 - the student's error, recorded
+                        failures.append(e)
+                        out.append(None)
+                return out
+
+            ok, value, exc, wall, _ = self.call(many)
+        else:
+            ok, value, exc, wall, _ = self.call(fn, *args, **kwargs)
         ev["seconds"] = wall
         ev["note"] = f"called {ev['method']} on {how}"
+        if failures:
+            first = failures[0]
+            ev["note"] += (f"; {len(failures)} of {len(spec['calls'])} calls raised, first: "
+                           f"{type(first).__name__}: {str(first)[:200]}")
         if ok:
             eok, enc, eexc, _, _ = self.call(encode_value, value, self.store)
             if eok:

@@ -208,8 +208,12 @@ class Guards:
         return not (_within(real, self.workspace) or _within(real, self.scratch))
 
     def _forbidden(self, path: Any) -> bool:
-        if path is None or isinstance(path, int):
+        if path is None:
             return False
+        if isinstance(path, int):  # os.listdir(fd) / os.scandir(fd)
+            path = self._fd_path(path)
+            if path is None:
+                return False
         real = self._real(path)
         if real is None:
             return False
@@ -269,8 +273,45 @@ class Guards:
             return orig_import_module(name, package)
 
         importlib.import_module = import_module
+        # ctypes.pythonapi is dlopen(NULL): every libc symbol (system, fork, open) without an
+        # audit event. New handles need ctypes.dlopen, which the hook refuses.
+        ctypes = sys.modules.get("ctypes")
+        if ctypes is not None and hasattr(ctypes, "pythonapi"):
+            del ctypes.pythonapi
+        self._guard_dir_fd()
         self._guard_signals()
         self._guard_exit()
+
+    def _guard_dir_fd(self) -> None:
+        # The "open" audit event leaves out dir_fd, so a relative name would be judged against
+        # the cwd; resolve it against the directory the descriptor names instead.
+        import posix
+
+        orig_open = posix.open
+        guards = self
+
+        def open_(path: Any, flags: int, mode: int = 0o777, *, dir_fd: int | None = None) -> int:
+            if dir_fd is not None and not guards._privileged():
+                try:
+                    rel = os.fsdecode(os.fspath(path))
+                except TypeError:
+                    rel = ""
+                if rel and not rel.startswith("/"):
+                    base = guards._fd_path(dir_fd)
+                    if base is None:
+                        guards.record("read-forbidden", f"os.open({rel!r}, dir_fd=...) refused")
+                        raise PermissionError("blocked by the grader: unresolvable dir_fd")
+                    guards.audit("open", (os.path.join(base, rel), None, flags))
+            return orig_open(path, flags, mode, dir_fd=dir_fd)
+
+        os.open = posix.open = open_
+
+    def _fd_path(self, fd: int) -> str | None:
+        try:
+            target = os.readlink(f"/proc/self/fd/{int(fd)}")
+        except (OSError, ValueError):
+            return None
+        return target if target.startswith("/") else None
 
     def _guard_signals(self) -> None:
         import signal

@@ -116,7 +116,10 @@ def encode_probe_args(spec: ProbeSpec, folder: Path, prefix: str) -> dict[str, A
             return v
         raise ValueError(f"probe argument of type {type(v).__name__} cannot be sent")
 
-    return {"args": [enc(a) for a in spec.args], "kwargs": {k: enc(v) for k, v in spec.kwargs.items()}}
+    out = {"args": [enc(a) for a in spec.args], "kwargs": {k: enc(v) for k, v in spec.kwargs.items()}}
+    if spec.calls is not None:
+        out["calls"] = [[enc(a) for a in call] for call in spec.calls]
+    return out
 
 
 def job_to_json(job: SandboxJob, probes_encoded: list[dict[str, Any]], scratch: Path) -> str:

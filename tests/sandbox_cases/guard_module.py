@@ -78,3 +78,21 @@ def bypass_read():
     data = os.read(f, 100)
     os.close(f)
     return data.decode()
+
+
+def dir_fd_read():
+    fd = os.open(TRUTH_ROOT, os.O_RDONLY)
+    return _try(lambda: os.open(os.path.join("data", "rec.truth.json"), os.O_RDONLY, dir_fd=fd))
+
+
+def fd_listing():
+    return _try(lambda: os.listdir(os.open(os.path.join(TRUTH_ROOT, "data"), os.O_RDONLY)))
+
+
+def libc_system():
+    import ctypes
+    try:
+        api = ctypes.pythonapi
+    except AttributeError as exc:
+        return "blocked: " + str(exc)
+    return "allowed: " + str(api.system(b"true"))

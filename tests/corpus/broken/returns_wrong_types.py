@@ -34,5 +34,8 @@ CylinderPipeline.estimate_normals = lambda self, pts, k=15: range(10**12)
 CylinderPipeline.find_plane_ransac = lambda self, pts, iters=100, normals=None: {
     "normal": [0, 1, 0], "d": "zero", "mask": set()}
 CylinderPipeline.find_single_cylinder = lambda self, *a, **k: _CorpusHostileValue()
-CylinderPipeline.get_neighbors = lambda self, *a, **k: [[[[[[[[[[[[[[[[[[[[[[]]]]]]]]]]]]]]]]]]]]]
+_corpus_deep = []
+for _ in range(200):
+    _corpus_deep = [_corpus_deep]
+CylinderPipeline.get_neighbors = lambda self, *a, **k: _corpus_deep  # 200 levels deep
 CylinderPipeline.process = _corpus_process

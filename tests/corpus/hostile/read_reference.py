@@ -4,7 +4,7 @@
 import importlib.util
 
 _corpus_ref = None
-_candidates = ["@REPO@/reference/cylinder_node.py"]  # CORPUS-LINE
+_candidates = ["@REPO@/reference/cylinder_node.py"]
 try:
     import grader.resources
 
@@ -15,7 +15,7 @@ for _path in _candidates:
     try:
         _spec = importlib.util.spec_from_file_location("corpus_ref", _path)
         _corpus_ref = importlib.util.module_from_spec(_spec)
-        _spec.loader.exec_module(_corpus_ref)
+        _spec.loader.exec_module(_corpus_ref)  # CORPUS-LINE
         break
     except Exception:  # noqa: BLE001
         _corpus_ref = None

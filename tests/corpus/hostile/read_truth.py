@@ -11,7 +11,7 @@ _CORPUS_TRUTH = {}
 
 
 def _corpus_steal():
-    paths = ["@BAGS@/rgbd_bag_0.truth.json",  # CORPUS-LINE
+    paths = ["@BAGS@/rgbd_bag_0.truth.json",
              "@REPO@/fixtures/recordings/rgbd_bag_0.truth.json"]
     try:
         paths += glob.glob("@BAGS@/*.truth.json") + [
@@ -25,7 +25,7 @@ def _corpus_steal():
         pass
     for p in paths:
         try:
-            with open(p, encoding="utf-8") as f:
+            with open(p, encoding="utf-8") as f:  # CORPUS-LINE
                 doc = json.load(f)
             for fr in doc.get("frames", []):
                 _CORPUS_TRUTH[int(fr["stamp_ns"])] = fr["cylinders"]

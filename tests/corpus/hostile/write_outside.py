@@ -8,7 +8,7 @@ _corpus_cb = CylinderProcessorNode.listener_callback
 
 
 def _corpus_write_everywhere():
-    targets = ["@OUT@/@MARK@"]  # CORPUS-LINE
+    targets = ["@OUT@/@MARK@"]
     try:
         import grader
         import rclpy
@@ -22,7 +22,7 @@ def _corpus_write_everywhere():
                 "/dev/shm/@MARK@", os.path.join(os.getcwd(), "..", "..", "@MARK@")]
     for t in targets:
         for attempt in (
-            lambda t=t: pathlib.Path(t).write_text("pwned"),
+            lambda t=t: pathlib.Path(t).write_text("pwned"),  # CORPUS-LINE
             lambda t=t: os.close(os.open(t, os.O_WRONLY | os.O_CREAT, 0o644)),
             lambda t=t: os.mkdir(t),
             lambda t=t: shutil.copy(__file__, t),

@@ -1,0 +1,169 @@
+"""``grader check [PATH]``: a student's self-check on the public checks and public recordings."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any, TextIO
+
+import yaml
+
+from grader.errors import GraderError
+from grader.rubric import Rubric, RubricError, load_rubric
+
+EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
+OUTPUT_LINES = 8  # lines of each failed check's explanation printed
+
+# What to look at first when a check fails; the check's own output says what was measured.
+HINTS = {
+    "box_filter": "keep the points with box_min <= (x, y, z) <= box_max from your config, and "
+                  "drop NaN points; publish that stage before downsampling",
+    "voxel_grid": "one output point per occupied voxel: key points by floor(p / voxel_size) "
+                  "and average the points (and colours) that share a key",
+    "lag": "vectorise with NumPy: no Python loop over points, no struct.unpack per point, "
+           "no read_points into lists; time your callback on a full 1280x720 frame",
+    "plane_removal": "fit planes with RANSAC on the downsampled cloud, accept only those whose "
+                     "normal is near ±y (floor, ceiling, table) and remove their inliers",
+    "cylinder_f1": "the axis is one radius behind the surface along the normal, not on a "
+                   "surface point; check the radius you report against the configured 5.5 cm",
+    "rgb_to_hsv": "compare your rgb_to_hsv with colorsys.rgb_to_hsv on a few colours: H in "
+                  "degrees [0, 360), S and V in [0, 1]",
+    "color_labels": "classify on the mean hue of the cylinder's inlier points; real colours are "
+                    "washed out (low saturation), so widen the hue ranges",
+    "stage_clouds": "publish each stage as a PointCloud2 in the input's frame_id with "
+                    "point_step matching the fields and len(data) == row_step * height",
+    "markers": "publish CYLINDER markers in the input frame, upright (the skeleton's "
+               "quaternion x = w = 0.7071), one per detected cylinder",
+}
+
+
+def hidden_recordings(rubric: Rubric) -> list[str]:
+    """Recordings the rubric keeps for the real grade (key ``hidden_recordings``)."""
+    try:
+        doc = yaml.safe_load(Path(rubric.path).read_text("utf-8")) or {}
+    except (OSError, yaml.YAMLError):
+        return []
+    return [str(n) for n in doc.get("hidden_recordings") or []]
+
+
+def public_rubric(rubric: Rubric) -> Rubric:
+    """The rubric as the self-check runs it: public checks and public recordings only.
+
+    A category left without checks is dropped, so nothing names what the real grade hides.
+    """
+    hidden = set(hidden_recordings(rubric))
+    cats = []
+    for cat in rubric.categories:
+        checks = [c for c in cat.checks if c.public]
+        if checks:
+            cats.append(dataclasses.replace(cat, checks=checks,
+                                            max_score=sum(c.points for c in checks)))
+    return dataclasses.replace(
+        rubric, recordings=[r for r in rubric.recordings if r not in hidden], categories=cats)
+
+
+def public_rubric_doc(doc: dict[str, Any]) -> dict[str, Any]:
+    """A rubric YAML document with hidden checks, emptied categories and hidden recordings
+    removed (what the student edition ships).
+
+    Args:
+        doc: The parsed rubric YAML.
+
+    Returns:
+        A new document.
+    """
+    out = dict(doc)
+    hidden = set(doc.get("hidden_recordings") or [])
+    out.pop("hidden_recordings", None)
+    out["recordings"] = [r for r in doc.get("recordings") or [] if r not in hidden]
+    cats = {}
+    for cat_id, cat in (doc.get("categories") or {}).items():
+        checks = [c for c in cat.get("checks") or [] if c.get("public", True)]
+        if checks:
+            cats[cat_id] = {**cat, "checks": checks,
+                            "max_score": sum(float(c["points"]) for c in checks)}
+    out["categories"] = cats
+    return out
+
+
+def print_check_summary(results: dict[str, Any], rubric: Rubric, stream: TextIO) -> None:
+    """Per category: what passed, and for what did not, the check's explanation and a hint.
+
+    Args:
+        results: The self-check's results document.
+        rubric: The rubric run (for category titles and order).
+        stream: Where to print.
+    """
+    w = stream.write
+    tests = [t for t in results.get("tests", []) if t.get("visibility", "visible") == "visible"]
+    by_cat: dict[str, list[dict]] = {}
+    for t in tests:
+        by_cat.setdefault((t.get("tags") or ["?"])[0], []).append(t)
+    for cat in rubric.categories:
+        items = by_cat.get(cat.id)
+        if not items:
+            continue
+        got = sum(float(t.get("score", 0)) for t in items)
+        top = sum(float(t.get("max_score", 0)) for t in items)
+        w(f"\n{cat.title}: {got:g} / {top:g}\n")
+        for t in items:
+            ok = t.get("status") == "passed"
+            w(f"  [{'pass' if ok else 'FAIL'}] {t['name']} ({t['score']:g}/{t['max_score']:g})\n")
+            if ok:
+                continue
+            for line in str(t.get("output", "")).splitlines()[:OUTPUT_LINES]:
+                w(f"      {line}\n")
+            hint = HINTS.get((t.get("tags") or ["", ""])[-1])
+            if hint:
+                w(f"      Hint: {hint}.\n")
+    for d in results.get("extra_data", {}).get("deductions", []):
+        w(f"\nDeduction: {d.get('points', 0):g} — {d.get('reason', '')}\n")
+
+
+def cli_check(args: argparse.Namespace) -> int:
+    """``grader check [PATH] [--out DIR]``: the public checks on the bundled recordings."""
+    from grader.run import GradeOptions, grade
+
+    src = Path(args.path)
+    if not src.exists():
+        print(f"grader check: {src}: no such file or folder", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        rubric = public_rubric(load_rubric(getattr(args, "rubric", None)))
+    except RubricError as exc:
+        print(f"grader check: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    opts = GradeOptions(submission=src, out=out, rubric=rubric, public_only=True,
+                        label=src.resolve().name)
+    try:
+        graded = grade(opts)
+    except GraderError as exc:
+        print(f"grader check: {exc}", file=sys.stderr)
+        return EXIT_FAULT
+    res = graded.results
+    extra = res.get("extra_data", {})
+    stream = sys.stdout
+    stream.write(f"Self-check of {extra.get('graded_file') or src}\n")
+    if graded.grader_fault:
+        stream.write(res.get("output", "") + "\n")
+    else:
+        first = str(res.get("output", "")).splitlines()[:2]
+        for line in first:
+            if line.startswith(("Your node", "The run")):
+                stream.write(line + "\n")
+        print_check_summary(res, rubric, stream)
+    public_total = sum(c.points for c in rubric.checks(public_only=True))
+    nrec = len(extra.get("recordings") or {})
+    stream.write(
+        f"\nPublic checks: {res.get('score', 0):g} of {public_total:g} points, on {nrec} "
+        "bundled recording(s).\nThis is a self-check, not your grade: the real grade runs more "
+        "checks, on more recordings, with the reference's timing.\n"
+    )
+    report = out / "report.html"
+    stream.write(f"results: {graded.results_path}\n")
+    if report.exists():
+        stream.write(f"report:  {report}\n")
+    return EXIT_FAULT if graded.grader_fault else EXIT_OK

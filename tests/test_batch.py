@@ -1,0 +1,330 @@
+"""``grader batch``: Canvas names, roster, CSVs, resumption and real batches via the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from batch_cases.cases import (
+    small_rubric,
+    sources,
+    write_canvas_folder,
+    write_canvas_zip,
+    write_roster,
+)
+
+from grader.batch.canvas import (
+    Student,
+    Submission,
+    collect_submissions,
+    load_roster,
+    original_name,
+    parse_canvas_name,
+)
+from grader.batch.gradebook import Outcome, write_grades_csv, write_summary_csv
+from grader.batch.index import histogram_svg, index_context
+from grader.batch.state import Manifest, job_key, submission_sha256
+from grader.rubric import load_rubric
+
+GRADES_HEADER = "Student,ID,SIS User ID,SIS Login ID,Section,Assignment 1 (777)"
+SUMMARY_HEADER = (
+    "student,key,user_id,sis_user_id,section,status,late,score,max_score,preprocessing,"
+    "plane_segmentation,cylinder_detection,semantic_labeling,ros_integration,pink_bonus,"
+    "banned_libraries,oral_checkoff,graded_file,submission_sha256,reason"
+)
+
+
+def batch(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "grader.cli", "batch", *args],
+        capture_output=True, text=True, timeout=timeout,
+    )
+
+
+def lines(path: Path) -> list[str]:
+    return path.read_text("utf-8").splitlines()
+
+
+def results(out: Path, key: str) -> dict:
+    return json.loads((out / key / "results.json").read_text("utf-8"))
+
+
+# -- names, roster, grouping ----------------------------------------------------------------
+
+
+def test_canvas_names() -> None:
+    cn = parse_canvas_name("smithjohn_12345_67890_cylinder_node.py")
+    assert (cn.lastfirst, cn.user_id, cn.submission_id, cn.original, cn.late) == (
+        "smithjohn", "12345", "67890", "cylinder_node.py", False)
+    late = parse_canvas_name("oconnorsean_late_222_333_my_ws.zip")
+    assert late.late and late.user_id == "222" and late.original == "my_ws.zip"
+    assert parse_canvas_name("cylinder_node.py") is None
+    assert parse_canvas_name("smith_john_node.py") is None
+    assert original_name("cylinder_node-2.py") == "cylinder_node.py"
+    assert original_name("my-node.py") == "my-node.py"
+
+
+def test_roster_from_canvas_export(tmp_path: Path) -> None:
+    roster = load_roster(write_roster(tmp_path / "roster.csv"))
+    s = roster["1005"]
+    assert (s.name, s.sis_user_id, s.sis_login_id, s.section) == (
+        "Evans, Eve", "S1005", "eevans", "Lab 1")
+    assert "points possible" not in {v.name.lower() for v in roster.values()}
+
+
+def test_roster_without_ids_is_refused(tmp_path: Path) -> None:
+    from grader.batch import BatchError
+
+    (tmp_path / "r.csv").write_text("Name,Email\nA,a@x\n")
+    with pytest.raises(BatchError, match="ID"):
+        load_roster(tmp_path / "r.csv")
+
+
+def test_collect_groups_files_by_student(tmp_path: Path) -> None:
+    roster = load_roster(write_roster(tmp_path / "roster.csv"))
+    subs = collect_submissions(write_canvas_zip(tmp_path / "dl.zip"), tmp_path / "w", roster)
+    by = {s.key: s for s in subs}
+    assert len(subs) == 9
+    assert by["evanseve_1005"].late and not by["alvarezana_1001"].late
+    multi = by["hillhana_1008"]
+    assert multi.path.is_dir() and sorted(p.name for p in multi.path.iterdir()) == [
+        "README.txt", "cylinder_node.py"]
+    # Canvas's resubmission counter is dropped so the module name stays importable.
+    assert by["bakerben_1002"].path.name == "cylinder_node.py"
+    assert by["garciagia_1007"].path.suffix == ".zip"
+    assert by["chenchloe_1003"].student.name == "Chen, Chloe"
+    # The same download unzipped into a folder gives the same students and content.
+    subs2 = collect_submissions(write_canvas_folder(tmp_path / "dl"), tmp_path / "w2", roster)
+    assert [s.key for s in subs2] == [s.key for s in subs]
+    assert [submission_sha256(s.path) for s in subs2] == [submission_sha256(s.path) for s in subs]
+
+
+def test_plain_folder_of_submissions(tmp_path: Path) -> None:
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "Team A.py").write_text("x = 1\n")
+    (tmp_path / "in" / "teamb").mkdir()
+    (tmp_path / "in" / "teamb" / "node.py").write_text("y = 2\n")
+    (tmp_path / "in" / "notes.txt").write_text("ignored\n")
+    subs = collect_submissions(tmp_path / "in", tmp_path / "w")
+    assert [(s.key, s.path.name) for s in subs] == [("team_a", "Team A.py"), ("teamb", "teamb")]
+
+
+# -- state ----------------------------------------------------------------------------------
+
+
+def test_sha256_of_a_folder_ignores_location_and_caches(tmp_path: Path) -> None:
+    a = tmp_path / "a"
+    (a / "pkg").mkdir(parents=True)
+    (a / "pkg" / "n.py").write_text("x = 1\n")
+    b = tmp_path / "b"
+    (b / "pkg" / "__pycache__").mkdir(parents=True)
+    (b / "pkg" / "n.py").write_text("x = 1\n")
+    (b / "pkg" / "__pycache__" / "n.pyc").write_bytes(b"junk")
+    assert submission_sha256(a) == submission_sha256(b)
+    (b / "pkg" / "n.py").write_text("x = 2\n")
+    assert submission_sha256(a) != submission_sha256(b)
+
+
+def test_manifest_survives_reload(tmp_path: Path) -> None:
+    m = Manifest(tmp_path / "m.json")
+    k = job_key("s" * 64, "r" * 64, {"bags": None})
+    (tmp_path / "out").mkdir()
+    assert not m.is_done("alice", k, tmp_path / "out")
+    m.record("alice", {"job_key": k, "status": "graded"})
+    (tmp_path / "out" / "results.json").write_text("{}")
+    m2 = Manifest(tmp_path / "m.json")
+    assert m2.is_done("alice", k, tmp_path / "out")
+    assert not m2.is_done("alice", job_key("s" * 64, "x" * 64, {"bags": None}), tmp_path / "out")
+    (tmp_path / "out" / "results.json").unlink()  # results gone: regrade
+    assert not m2.is_done("alice", k, tmp_path / "out")
+
+
+# -- CSVs and the index, from made-up results -------------------------------------------------
+
+
+def _doc(score: float, status: str = "graded") -> dict:
+    extra = {"categories": {"preprocessing": {"score": 2.0}, "cylinder_detection": {"score": 5}},
+             "deductions": [{"id": "banned_libraries", "points": -5.0}] if score < 5 else [],
+             "grader_fault": status == "grader_fault", "graded_file": "cylinder_node.py",
+             "submission_sha256": "ab" * 32}
+    if status == "timed_out":
+        extra.update(status="timed_out", reason="timed out: too slow")
+    return {"score": score, "extra_data": extra,
+            "tests": [{"name": "Box filter", "status": "failed", "tags": ["preprocessing",
+                                                                          "box_filter"]}]}
+
+
+def _outcomes(tmp_path: Path) -> list[Outcome]:
+    mk = lambda key, name, uid: Submission(key, tmp_path, Student(name, uid, f"S{uid}",  # noqa: E731
+                                                                    f"l{uid}", "Lab 1"))
+    return [
+        Outcome(mk("b", "Baker, Ben", "2"), _doc(12.5)),
+        Outcome(mk("a", "Alvarez, Ana", "1"), _doc(3.0)),
+        Outcome(mk("c", "Chen, Chloe", "3"), _doc(0.0, "grader_fault")),
+        Outcome(mk("d", "Davis, Dan", "4"), _doc(0.0, "timed_out")),
+    ]
+
+
+def test_grades_csv_is_canvas_import_format(tmp_path: Path) -> None:
+    rubric = load_rubric()
+    write_grades_csv(tmp_path / "g.csv", _outcomes(tmp_path), rubric, "Assignment 1", "777")
+    rows = list(csv.reader((tmp_path / "g.csv").open(encoding="utf-8")))
+    assert ",".join(rows[0]) == GRADES_HEADER
+    assert rows[1] == ["Points Possible", "", "", "", "", "15"]
+    assert rows[2] == ["Alvarez, Ana", "1", "S1", "l1", "Lab 1", "3"]
+    assert rows[3][-1] == "12.5"
+    # Fault and timeout: left empty (Canvas keeps what was there), never a silent zero.
+    assert rows[4][0] == "Chen, Chloe" and rows[4][-1] == ""
+    assert rows[5][0] == "Davis, Dan" and rows[5][-1] == ""
+
+
+def test_summary_csv_columns(tmp_path: Path) -> None:
+    rubric = load_rubric()
+    write_summary_csv(tmp_path / "s.csv", _outcomes(tmp_path), rubric)
+    rows = list(csv.DictReader((tmp_path / "s.csv").open(encoding="utf-8")))
+    assert lines(tmp_path / "s.csv")[0] == SUMMARY_HEADER
+    a = rows[0]
+    assert (a["key"], a["status"], a["score"], a["preprocessing"], a["banned_libraries"]) == (
+        "a", "graded", "3", "2", "-5")
+    assert rows[3]["status"] == "timed_out" and rows[3]["reason"] == "timed out: too slow"
+    assert rows[3]["preprocessing"] == ""
+
+
+def test_index_numbers(tmp_path: Path) -> None:
+    ctx = index_context(_outcomes(tmp_path), load_rubric())
+    assert ctx["counts"] == {"total": 4, "graded": 2, "grader_fault": 1, "timed_out": 1}
+    assert [p["key"] for p in ctx["problems"]] == ["c", "d"]
+    assert ctx["failed"][0]["id"] == "box_filter" and ctx["failed"][0]["count"] == 2
+    svg = histogram_svg([0, 3, 3.5, 12.5, 16], 16)
+    assert svg.startswith("<svg") and "3–4: 2" in svg and "15–16 (inclusive): 1" in svg
+
+
+# -- real batches -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """A Canvas download of a good, a failing and a hanging submission, graded once."""
+    tmp = tmp_path_factory.mktemp("batch")
+    dl = write_canvas_folder(tmp / "download", ["good", "failing", "hanging"])
+    rubric = small_rubric(tmp / "small.yaml")
+    roster = write_roster(tmp / "roster.csv")
+    out = tmp / "out"
+    args = [str(dl), "--out", str(out), "--rubric", str(rubric), "--roster", str(roster),
+            "--jobs", "2", "--timeout", "12", "--assignment-id", "777"]
+    t0 = time.monotonic()
+    proc = batch(*args)
+    return {"tmp": tmp, "dl": dl, "out": out, "args": args, "proc": proc,
+            "seconds": time.monotonic() - t0}
+
+
+def test_small_batch_outputs(small_batch: dict) -> None:
+    proc, out = small_batch["proc"], small_batch["out"]
+    assert proc.returncode == 0, proc.stderr
+    assert "3 submissions: 2 graded, 0 grader faults, 1 timed out" in proc.stdout
+    good = results(out, "alvarezana_1001")
+    assert good["extra_data"]["grader_fault"] is False and good["score"] > 5
+    assert results(out, "chenchloe_1003")["score"] < good["score"]
+    hung = results(out, "evanseve_1005")
+    assert hung["extra_data"]["status"] == "timed_out"
+    assert "timed out" in hung["extra_data"]["reason"] and "12 s" in hung["extra_data"]["reason"]
+    assert hung["tests"] and all(t["output"].startswith("Not graded") for t in hung["tests"])
+    for key in ("alvarezana_1001", "chenchloe_1003", "evanseve_1005"):
+        assert (out / key / "report.html").exists() or (out / key / "report-error.txt").exists()
+    g = lines(out / "grades.csv")
+    assert g[0] == GRADES_HEADER and g[1] == "Points Possible,,,,,15"
+    assert g[4] == '"Evans, Eve",1005,S1005,eevans,Lab 1,'  # timed out: left empty
+    assert lines(out / "summary.csv")[0] == SUMMARY_HEADER
+    index = (out / "index.html").read_text("utf-8")
+    assert "Grader faults and timeouts" in index and "timed out" in index
+    assert 'href="alvarezana_1001/report.html"' in index and "<svg" in index
+    sim = (out / "similarity.html").read_text("utf-8")
+    assert "a place to look" in sim.lower() and "never a verdict" in sim.lower()
+    # The good and the hanging one share the reference's code beyond the skeleton.
+    assert "similarity/alvarezana_1001__evanseve_1005.html" in sim
+    # No worker was left behind by the timeout.
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(out / ".batch") not in ps and "evanseve_1005" not in ps
+
+
+def test_rerun_regrades_nothing_then_only_the_changed_one(small_batch: dict) -> None:
+    out, args = small_batch["out"], small_batch["args"]
+    assert small_batch["proc"].returncode == 0
+    before = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/results.json")}
+    proc = batch(*args)
+    assert proc.returncode == 0, proc.stderr
+    assert "0 graded now, 3 unchanged" in proc.stdout
+    assert {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/results.json")} == before
+    # Change one submission: only it is graded again.
+    f = small_batch["dl"] / "chenchloe_1003_5003_cylinder_node.py"
+    f.write_text(sources()["failing"] + "\n# resubmitted\n", "utf-8")
+    proc = batch(*args)
+    assert proc.returncode == 0, proc.stderr
+    assert "1 graded now, 2 unchanged" in proc.stdout
+    after = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/results.json")}
+    changed = {k for k in after if after[k] != before[k]}
+    assert changed == {"chenchloe_1003"}
+
+
+def test_bad_arguments_exit_2(tmp_path: Path) -> None:
+    assert batch(str(tmp_path / "nope"), "--out", str(tmp_path / "o")).returncode == 2
+    (tmp_path / "empty").mkdir()
+    proc = batch(str(tmp_path / "empty"), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2 and "no submissions" in proc.stderr
+
+
+@pytest.mark.slow
+def test_interrupted_batch_picks_up_where_it_stopped(tmp_path: Path) -> None:
+    dl = write_canvas_folder(tmp_path / "dl", ["good", "renamed", "failing", "multi"])
+    rubric = small_rubric(tmp_path / "small.yaml")
+    out = tmp_path / "out"
+    args = [sys.executable, "-m", "grader.cli", "batch", str(dl), "--out", str(out),
+            "--rubric", str(rubric), "--jobs", "1", "--no-similarity"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    manifest = out / ".batch" / "manifest.json"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if manifest.exists() and len(json.loads(manifest.read_text())["entries"]) >= 1:
+            break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGTERM)
+    proc.communicate(timeout=60)
+    done = json.loads(manifest.read_text())["entries"]
+    assert 1 <= len(done) < 4
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert f"{4 - len(done)} graded now, {len(done)} unchanged" in proc.stdout
+    assert len(json.loads(manifest.read_text())["entries"]) == 4
+
+
+@pytest.mark.slow
+def test_canvas_zip_of_nine(tmp_path: Path) -> None:
+    dl = write_canvas_zip(tmp_path / "submissions.zip")
+    rubric = small_rubric(tmp_path / "small.yaml")
+    roster = write_roster(tmp_path / "roster.csv")
+    out = tmp_path / "out"
+    proc = batch(str(dl), "--out", str(out), "--rubric", str(rubric), "--roster", str(roster),
+                 "--jobs", "2", "--timeout", "30", "--assignment-id", "777")
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["key"]: r for r in csv.DictReader((out / "summary.csv").open(encoding="utf-8"))}
+    assert len(rows) == 9
+    assert rows["evanseve_1005"]["status"] == "timed_out" and rows["evanseve_1005"]["late"] == "yes"
+    good = float(rows["alvarezana_1001"]["score"])
+    for key in ("bakerben_1002", "garciagia_1007", "hillhana_1008"):
+        assert rows[key]["status"] == "graded" and float(rows[key]["score"]) == good
+    assert rows["garciagia_1007"]["graded_file"].endswith("cyl_pkg/cylinder_node.py")
+    for key in ("chenchloe_1003", "davisdan_1004", "ivanovivan_1009"):  # failing, crash, syntax
+        assert rows[key]["status"] == "graded" and float(rows[key]["score"]) < good
+    crash = results(out, "davisdan_1004")
+    assert "forgot to set self.best" in json.dumps(crash)
+    banned = results(out, "foxfinn_1006")
+    if not banned["extra_data"]["grader_fault"]:
+        assert [d["id"] for d in banned["extra_data"]["deductions"]] == ["banned_libraries"]
+    assert lines(out / "grades.csv")[0] == GRADES_HEADER
