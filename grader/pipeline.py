@@ -335,6 +335,9 @@ class Pipeline:
             res.name = spec.name
             res.score = float(min(max(res.score, 0.0), spec.points))
             results.append(res)
+            on_check = getattr(self.opts, "on_check", None)
+            if on_check is not None:  # e.g. Gradescope's partial results.json
+                on_check(res)
         self._timed("checks", t0)
         return results
 

@@ -42,6 +42,7 @@ class GradeOptions:
     forbidden_extra: list[Path] = field(default_factory=list)  # e.g. other submissions
     progress: Progress | None = None
     label: str | None = None  # the submission's display name
+    on_check: Any = None  # called with each CheckResult as it is scored (partial output)
 
 
 @dataclass
@@ -140,6 +141,9 @@ def cli_run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.commit and not src.is_dir():
         print(f"grader run: --commit needs a git checkout folder, got {src}", file=sys.stderr)
+        return EXIT_USAGE
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        print(f"grader run: --out {args.out}: exists and is not a folder", file=sys.stderr)
         return EXIT_USAGE
     if args.bags and not Path(args.bags).is_dir():
         print(f"grader run: --bags {args.bags}: not a folder", file=sys.stderr)

@@ -36,6 +36,8 @@ class PageLoad:
     png: bytes = b""
     title: str = ""
     text: str = ""
+    scroll_width: int = 0  # the document's width: above the viewport's means sideways scrolling
+    viewport_width: int = 0
 
     def off_file(self, own: str) -> list[str]:
         """Requests for anything other than the page itself (and inline data: URLs)."""
@@ -148,8 +150,11 @@ class Chromium:
             elif m == "Network.loadingFailed":
                 out.failed.append(p.get("errorText", ""))
         ev = self.call("Runtime.evaluate", expression="JSON.stringify([document.title, "
-                       "document.body ? document.body.innerText : ''])", returnByValue=True)
-        out.title, out.text = json.loads(ev["result"]["value"])
+                       "document.body ? document.body.innerText : '', "
+                       "document.documentElement.scrollWidth, window.innerWidth])",
+                       returnByValue=True)
+        out.title, out.text, out.scroll_width, out.viewport_width = json.loads(
+            ev["result"]["value"])
         size = self.call("Page.getLayoutMetrics")["cssContentSize"]
         clip = {"x": 0, "y": 0, "width": size["width"], "height": min(size["height"], 12000),
                 "scale": scale}

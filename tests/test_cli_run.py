@@ -5,7 +5,6 @@ from __future__ import annotations
 import zipfile
 
 import pytest
-
 from graderun import REFERENCE, SKELETON, bags, grader, results, scores, small_rubric, strip_timing
 
 

@@ -287,12 +287,15 @@ def _loops(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> Non
         elif re.match(r"(?:enumerate|zip)\(", it):
             inner = re.findall(r"[(,](\w+)", it)
             over = next((x for x in inner if x in _POINT_NAMES), None)
-        elif it in _POINT_NAMES or "read_points" in it or "struct.iter_unpack" in it:
+        elif re.fullmatch(r"[\w.]+", it) and it.split(".")[-1] in _POINT_NAMES:
+            over = it  # pts, self.points, msg.points, ...
+        elif "read_points" in it or "iter_unpack" in it:
             over = it
         if over is None:
             continue
-        if not (over in _POINT_NAMES or "read_points" in it or "unpack" in it
-                or over.endswith(("pts", "points", "cloud"))):
+        last = over.split(".")[-1]
+        if not (last in _POINT_NAMES or "read_points" in it or "unpack" in it
+                or last.endswith(("pts", "points", "cloud"))):
             continue
         enc = _enclosing(node, funcs)
         facts.loops.append({"ref": _ref(rel, node, lines), "function": enc.qualname if enc else None,
@@ -314,8 +317,14 @@ def _hue(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> None:
             continue  # inside rgb_to_hsv the comparisons pick the max channel, not a colour
         nums = [float(n) for n in _NUM.findall(t)]
         nums = [n for n in nums if 1.0 < n <= 360.0]
-        if nums:
-            facts.hue_tests.append({"ref": _ref(rel, node, lines), "numbers": nums,
+        if not nums:
+            continue
+        ref = _ref(rel, node, lines)
+        prev = facts.hue_tests[-1] if facts.hue_tests else None
+        if prev is not None and prev["ref"].file == rel and prev["ref"].line == ref.line:
+            prev["numbers"] += nums  # `h < 10 or h > 160` is one test on one line
+        else:
+            facts.hue_tests.append({"ref": ref, "numbers": nums,
                                     "function": enc.qualname if enc else None})
 
 

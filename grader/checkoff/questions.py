@@ -150,6 +150,9 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
             h = float(pick["h"])
             vals["hue_color"] = pick["color"]
             vals["hue_measured"] = f"{h:.0f}°"
+            if facts.cv2_hsv is not None:  # OpenCV's 8-bit hue is degrees / 2
+                h /= 2.0
+                vals["hue_measured"] += f" (OpenCV 8-bit units: {h:.0f})"
             vals["sat_measured"] = f"{pick['s']:.2f}"
             vals["val_measured"] = f"{pick['v']:.2f}"
             band = None

@@ -10,6 +10,7 @@ from grader.checks.base import CheckContext, CheckResult, register
 from grader.checks.common import (
     SKELETON_BOX,
     SKELETON_VOXEL,
+    cell_keys,
     cloud_topics,
     config_box,
     config_voxel,
@@ -238,13 +239,11 @@ def _voxel_fit(q: np.ndarray, source: np.ndarray, v: float) -> tuple[float, floa
         ("min", source.min(axis=0)),
         ("half", np.full(3, v / 2)),
     ):
-        occ = np.unique(np.floor((source - origin) / v).astype(np.int64), axis=0)
-        if len(occ) == 0:
+        occ_keys = np.unique(cell_keys(np.floor((source - origin) / v)))
+        if len(occ_keys) == 0:
             continue
-        err = abs(len(q) - len(occ)) / len(occ)
-        qv = np.floor((q - origin) / v).astype(np.int64)
-        occ_keys = occ.view(np.dtype((np.void, 24))).reshape(-1)
-        q_keys = np.ascontiguousarray(qv).view(np.dtype((np.void, 24))).reshape(-1)
+        err = abs(len(q) - len(occ_keys)) / len(occ_keys)
+        q_keys = cell_keys(np.floor((q - origin) / v))
         inside = float(np.isin(q_keys, occ_keys).mean()) if len(q) else 0.0
         if (err, -inside) < (best[0], -best[1]):
             best = (err, inside, origin_name)

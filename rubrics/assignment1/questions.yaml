@@ -111,7 +111,7 @@ questions:
 
   - id: cv2_hue_range
     topic: Semantic labelling
-    priority: 9
+    priority: 5
     needs: [cv2_line, cv2_text]
     refs: [cv2]
     ask: >-

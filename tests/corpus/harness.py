@@ -31,6 +31,7 @@ OVERHEAD = 45.0
 BOUND = LIMITS["submission_seconds"] + OVERHEAD
 RECORDING = "rgbd_bag_0"
 PARALLEL = 2
+MB = 1024 * 1024
 # Keys whose values are measured times: stripped before two results are compared.
 TIMING_KEYS = {"execution_time", "seconds", "wall_seconds", "cpu_seconds", "durations", "lag",
                "stdout_tail", "median_seconds", "period", "elapsed", "timing"}

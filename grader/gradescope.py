@@ -1,0 +1,408 @@
+"""Gradescope: ``grader gradescope build`` makes autograder.zip; ``run`` is its run_autograder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from grader.build import BuildError
+from grader.rubric import Rubric, RubricError, load_rubric
+
+EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
+GLOBAL_LIMIT = 600.0  # Gradescope's default time limit for the whole run
+MARGIN = 60.0  # our own deadline comes first, so the final results.json is ours
+HIDDEN_VISIBILITY = "after_published"
+TEST_KEYS = {"name", "number", "score", "max_score", "status", "output", "output_format",
+             "tags", "visibility", "extra_data", "name_format"}
+
+SETUP_SH = """#!/usr/bin/env bash
+# Gradescope image setup (Ubuntu 22.04): Python 3.10 in a venv with the grader and its
+# dependencies from PyPI, then the full-resolution timing recording generated into the image.
+set -euo pipefail
+SRC=/autograder/source
+export DEBIAN_FRONTEND=noninteractive
+apt-get update
+apt-get install -y --no-install-recommends python3.10 python3.10-venv python3-pip ca-certificates
+python3.10 -m venv /autograder/venv
+/autograder/venv/bin/python -m pip install --upgrade pip
+/autograder/venv/bin/python -m pip install "$SRC"/{wheel}
+chmod 755 /autograder /autograder/venv
+GRADER_CACHE=/autograder/cache /autograder/venv/bin/python -m grader.gradescope prepare \\
+    --rubric "$SRC/rubric/{rubric}"
+"""
+
+RUN_AUTOGRADER = """#!/usr/bin/env bash
+# Gradescope entry point: grades /autograder/submission into /autograder/results/results.json.
+# AUTOGRADER_ROOT, GRADER_PYTHON, GRADER_CACHE and GRADER_GS_TIMEOUT override the defaults.
+ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
+export GRADER_CACHE="${{GRADER_CACHE:-$ROOT/cache}}"
+PY="${{GRADER_PYTHON:-$ROOT/venv/bin/python}}"
+exec "$PY" -m grader.gradescope run --root "$ROOT" --rubric "$ROOT/source/rubric/{rubric}"
+"""
+
+
+# -- building the zip ---------------------------------------------------------------------
+
+
+def build_grader_wheel(out_dir: Path, root: Path | None = None) -> Path:
+    """Build the full (instructor) wheel: reference, every check and recording included."""
+    from grader.resources import package_dir
+
+    root = root or package_dir().parent
+    if not (root / "pyproject.toml").is_file():
+        raise BuildError(f"{root}: no pyproject.toml (build from a checkout of the grader)")
+    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out_dir)]
+    try:
+        import hatchling  # noqa: F401 - present: build offline, without isolation
+        cmd.append("--no-build-isolation")
+    except ImportError:
+        pass
+    proc = subprocess.run([*cmd, str(root)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"pip wheel failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    built = sorted(Path(out_dir).glob("*.whl"))
+    if len(built) != 1:
+        raise BuildError(f"pip wheel made {len(built)} wheels, expected one")
+    return built[0]
+
+
+def _add(zf: zipfile.ZipFile, name: str, data: bytes, mode: int = 0o644) -> None:
+    info = zipfile.ZipInfo(name, date_time=(2020, 2, 2, 0, 0, 0))
+    info.external_attr = (0o100000 | mode) << 16
+    info.compress_type = zipfile.ZIP_DEFLATED
+    zf.writestr(info, data)
+
+
+def rubric_files(rubric: Rubric) -> dict[str, bytes]:
+    """The rubric and the files it names, by path relative to the zip's ``rubric/``.
+
+    Support files outside the rubric's folder are brought beside it and the YAML's paths
+    rewritten, so the copy in the zip is self-contained.
+    """
+    import yaml
+
+    path = Path(rubric.path)
+    base = path.parent.resolve()
+    files: dict[str, bytes] = {}
+    moved = {}
+    for key, p in (("scan_rules", rubric.scan_rules), ("questions", rubric.questions)):
+        if p is None or not Path(p).is_file():
+            continue
+        try:
+            rel = Path(p).resolve().relative_to(base).as_posix()
+        except ValueError:
+            rel = f"{path.stem}/{Path(p).name}"
+            moved[key] = rel
+        files[rel] = Path(p).read_bytes()
+    if moved:
+        doc = yaml.safe_load(path.read_text("utf-8"))
+        doc.update(moved)
+        files[path.name] = yaml.safe_dump(doc, sort_keys=False).encode()
+    else:
+        files[path.name] = path.read_bytes()
+    return files
+
+
+def build_autograder_zip(out: Path, rubric: Rubric) -> Path:
+    """Write autograder.zip: setup.sh and run_autograder at the root, the grader's wheel
+    (rubrics, reference and recordings inside), and the rubric used under ``rubric/``.
+
+    Args:
+        out: The zip to write.
+        rubric: The rubric the autograder grades with.
+
+    Returns:
+        The zip's path.
+
+    Raises:
+        BuildError: The wheel cannot be built.
+    """
+    out = Path(out)
+    with tempfile.TemporaryDirectory(prefix="grader-gs-") as tmp:
+        wheel = build_grader_wheel(Path(tmp))
+        with zipfile.ZipFile(out, "w") as zf:
+            name = Path(rubric.path).name
+            _add(zf, "setup.sh", SETUP_SH.format(wheel=wheel.name, rubric=name).encode(), 0o755)
+            _add(zf, "run_autograder", RUN_AUTOGRADER.format(rubric=name).encode(), 0o755)
+            _add(zf, wheel.name, wheel.read_bytes())
+            for rel, data in rubric_files(rubric).items():
+                _add(zf, f"rubric/{rel}", data)
+    return out
+
+
+def cli_gradescope_build(args: argparse.Namespace) -> int:
+    """``grader gradescope build [--out autograder.zip] [--rubric FILE]``."""
+    try:
+        rubric = load_rubric(args.rubric)
+    except RubricError as exc:
+        print(f"grader gradescope build: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        path = build_autograder_zip(Path(args.out), rubric)
+    except (BuildError, ValueError) as exc:
+        print(f"grader gradescope build: {exc}", file=sys.stderr)
+        return EXIT_FAULT
+    print(f"autograder: {path}")
+    return EXIT_OK
+
+
+# -- locking the grader's files away from the student's code --------------------------------
+
+
+def _chmod_tree(path: Path) -> None:
+    for dirpath, _dirnames, filenames in os.walk(path):
+        os.chmod(dirpath, 0o700)
+        for f in filenames:
+            p = os.path.join(dirpath, f)
+            if not os.path.islink(p):
+                os.chmod(p, 0o600)
+
+
+def lock_down(root: Path) -> list[str]:
+    """Make the grader's private files unreadable to anyone but root.
+
+    The student's worker drops to uid nobody after its imports (``grader.sandbox.limits``);
+    what it may still read is Python, the venv's libraries, ``grader.sandbox`` and the frame
+    cache. The rubric, reference, truth, checks and this source folder are closed to it.
+
+    Args:
+        root: The ``/autograder`` folder.
+
+    Returns:
+        What could not be locked, and why.
+    """
+    import grader
+    from grader.resources import cache_dir
+
+    if os.geteuid() != 0:
+        return ["not root: permissions left as they are"]
+    notes = []
+    pkg = Path(grader.__file__).resolve().parent
+    targets = [root / "source", cache_dir() / "full", cache_dir() / "truth"]
+    if (pkg.parent / "pyproject.toml").exists():
+        notes.append(f"{pkg} is a source checkout, not an installed grader: left readable")
+    else:
+        targets += [pkg / "_data", pkg / "checks"]
+    for t in targets:
+        if t.exists():
+            try:
+                _chmod_tree(t)
+            except OSError as exc:
+                notes.append(f"cannot lock {t}: {exc.strerror}")
+    return notes
+
+
+def prepare(rubric: Rubric, root: Path) -> None:
+    """Image setup: generate the timing recording, warm the frame cache, lock files away."""
+    from types import SimpleNamespace
+
+    from grader.pipeline import recording_paths
+    from grader.recordings.framecache import cached_frames
+    from grader.resources import cache_dir
+
+    frames = cache_dir() / "frames"
+    for _name, path, _truth in recording_paths(SimpleNamespace(bags=None, rubric=rubric)):
+        cached_frames(path, frames, rubric.topic)
+    name = rubric.timing.get("recording")
+    if name:
+        from grader.recordings.generate import ensure_full
+
+        cached_frames(ensure_full(name), frames, rubric.topic)
+    os.chmod(cache_dir(), 0o755)
+    os.chmod(frames, 0o755)
+    for note in lock_down(root):
+        print(f"grader gradescope prepare: {note}", file=sys.stderr)
+
+
+# -- results in Gradescope's format ---------------------------------------------------------
+
+
+class _Deadline(BaseException):
+    """Our own time limit (a BaseException, so no ``except Exception`` swallows it)."""
+
+
+def _visibility(rubric: Rubric) -> dict[str, str]:
+    return {c.id: "visible" if c.public else HIDDEN_VISIBILITY for c in rubric.checks()}
+
+
+def placeholder_tests(rubric: Rubric, done: dict[str, dict], why: str) -> list[dict[str, Any]]:
+    """Every rubric check as a test: those done as scored, the rest as not run (and why)."""
+    vis = _visibility(rubric)
+    tests = []
+    for n, spec in enumerate(rubric.checks(), start=1):
+        if spec.id in done:
+            t = dict(done[spec.id])
+        else:
+            t = {"name": spec.name, "score": 0.0, "max_score": spec.points, "status": "failed",
+                 "output": f"Not run: {why}", "output_format": "text",
+                 "tags": [spec.category, spec.id]}
+        t["number"] = str(n)
+        t["visibility"] = vis[spec.id]
+        tests.append(t)
+    return tests
+
+
+def _test_from_check(res: Any) -> dict[str, Any]:
+    return {"name": res.name, "score": round(float(res.score), 4),
+            "max_score": round(float(res.max_score), 4), "status": res.status,
+            "output": res.output, "output_format": "text", "tags": [res.category, res.id]}
+
+
+def gradescope_results(doc: dict[str, Any], rubric: Rubric) -> dict[str, Any]:
+    """Turn a grader results document into what Gradescope shows, hidden checks kept hidden.
+
+    Hidden checks keep ``after_published`` visibility and lose their evidence; the top-level
+    output drops their lines; deductions become visible tests so the total explains itself.
+
+    Args:
+        doc: ``results.json`` as ``grader run`` writes it.
+        rubric: The rubric.
+
+    Returns:
+        A Gradescope results document.
+    """
+    hidden = {c.id: c.name for c in rubric.checks() if not c.public}
+    tests = []
+    for t in doc.get("tests", []):
+        t = {k: v for k, v in t.items() if k in TEST_KEYS}
+        cid = (t.get("tags") or ["", ""])[-1]
+        if cid in hidden:
+            t["visibility"] = HIDDEN_VISIBILITY
+            t.pop("extra_data", None)
+        tests.append(t)
+    extra = doc.get("extra_data") or {}
+    for d in extra.get("deductions") or []:
+        tests.append({"name": f"Deduction: {d.get('id')}", "number": str(len(tests) + 1),
+                      "score": d.get("points", 0.0), "max_score": 0.0, "status": "failed",
+                      "output": d.get("reason", ""), "output_format": "text",
+                      "visibility": "visible", "tags": ["deduction", str(d.get("id"))]})
+    names = tuple(hidden.values())
+    output = "\n".join(line for line in str(doc.get("output", "")).splitlines()
+                       if not (names and line.startswith(names)))
+    cats = {k: v for k, v in (extra.get("categories") or {}).items()
+            if any(c.public for c in rubric.category(k).checks)} if extra.get("categories") else {}
+    return {
+        "score": float(doc.get("score", 0.0)),
+        "execution_time": float(doc.get("execution_time", 0.0)),
+        "output": output,
+        "output_format": "text",
+        "visibility": "visible",
+        "stdout_visibility": "hidden",
+        "tests": tests,
+        "extra_data": {
+            "grader_version": extra.get("grader_version"),
+            "rubric": extra.get("rubric"),
+            "submission_sha256": extra.get("submission_sha256"),
+            "graded_file": extra.get("graded_file"),
+            "grader_fault": bool(extra.get("grader_fault")),
+            "categories": cats,
+            "review": [r for r in extra.get("review") or [] if r.get("kind") not in hidden],
+        },
+    }
+
+
+def _write(doc: dict[str, Any], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", "utf-8")
+    tmp.replace(path)
+
+
+def run_autograder(root: Path, rubric: Rubric, timeout: float) -> dict[str, Any]:
+    """Grade ``root/submission`` into ``root/results/results.json``, partial results first.
+
+    A results.json with every check "not run yet" is written before grading starts and again
+    after each check, so a run killed by Gradescope's global limit still shows per-check
+    output. Our own deadline (``timeout``) comes before that limit and ends the run cleanly.
+
+    Args:
+        root: The ``/autograder`` folder.
+        rubric: The rubric.
+        timeout: Seconds before we stop and write what we have.
+
+    Returns:
+        The final results document.
+    """
+    from grader.run import GradeOptions, grade
+
+    started = time.monotonic()
+    results = root / "results" / "results.json"
+    notes = lock_down(root)
+    done: dict[str, dict] = {}
+    pending = ("the autograder stopped before this check ran (the whole run hit its time "
+               "limit, or is still running)")
+
+    def partial(why: str, output: str) -> dict[str, Any]:
+        return {"score": round(sum(float(t["score"]) for t in done.values()), 4),
+                "execution_time": round(time.monotonic() - started, 3), "output": output,
+                "output_format": "text", "visibility": "visible", "stdout_visibility": "hidden",
+                "tests": placeholder_tests(rubric, done, why),
+                "extra_data": {"partial": True, "notes": notes}}
+
+    running = ("Grading is running, or was stopped by the time limit before it finished. "
+               "Checks not listed as scored did not run.")
+    _write(partial(pending, running), results)
+
+    def on_check(res: Any) -> None:
+        done[res.id] = _test_from_check(res)
+        _write(partial(pending, running), results)
+
+    def alarm(_sig: int, _frame: Any) -> None:
+        raise _Deadline()
+
+    opts = GradeOptions(submission=root / "submission", out=root / "results" / "grader",
+                        rubric=rubric, on_check=on_check, label="submission")
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, max(1.0, timeout))
+    try:
+        graded = grade(opts)
+    except _Deadline:
+        why = f"grading ran past the autograder's {timeout:.0f} s limit"
+        doc = partial(why, f"Grading did not finish: {why}. Checks that finished are scored; "
+                      "the rest did not run. A TA has been told.")
+        doc["extra_data"].update(partial=True, timed_out=True)
+        _write(doc, results)
+        return doc
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    doc = gradescope_results(graded.results, rubric)
+    doc["extra_data"]["notes"] = notes
+    _write(doc, results)
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m grader.gradescope run|prepare --root DIR --rubric FILE``."""
+    p = argparse.ArgumentParser(prog="python -m grader.gradescope")
+    p.add_argument("action", choices=["run", "prepare"])
+    p.add_argument("--root", default=os.environ.get("AUTOGRADER_ROOT", "/autograder"))
+    p.add_argument("--rubric", default=None)
+    p.add_argument("--timeout", type=float, default=None, help="seconds (default: under 10 min)")
+    args = p.parse_args(argv)
+    try:
+        rubric = load_rubric(args.rubric)
+    except RubricError as exc:
+        print(f"grader gradescope: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    root = Path(args.root)
+    if args.action == "prepare":
+        prepare(rubric, root)
+        return EXIT_OK
+    env = os.environ.get("GRADER_GS_TIMEOUT")
+    timeout = args.timeout or (float(env) if env else GLOBAL_LIMIT - MARGIN)
+    doc = run_autograder(root, rubric, timeout)
+    return EXIT_FAULT if doc["extra_data"].get("grader_fault") else EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""The report and the checkoff sheet in headless Chromium: no errors, nothing fetched, not blank."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from browser import CHROMIUM, Chromium, png_pixels
+from report_cases import build
+
+from grader.report import render_report
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium"),
+]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    b = Chromium()
+    yield b
+    b.close()
+
+
+@pytest.fixture(scope="module")
+def pages(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pages")
+    out = {}
+    for scenario in ("reference", "crash", "skeleton"):
+        results, context = build(scenario)
+        render_report(results, context, root / scenario)
+        out[scenario] = root / scenario
+    return out
+
+
+def not_blank(png: bytes, where: Path) -> None:
+    where.write_bytes(png)
+    keep = os.environ.get("GRADER_SCREENSHOTS")
+    if keep:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        shutil.copy2(where, Path(keep) / where.name)
+    px = png_pixels(png)
+    assert px.shape[0] > 200 and px.shape[1] > 200
+    flat = px.reshape(-1, 3)
+    colours = np.unique(flat[:: max(1, len(flat) // 200_000)], axis=0)
+    assert len(colours) > 20, f"{where}: the screenshot is (nearly) one colour"
+    # Ink on the page: a good share of pixels that are not the background.
+    bg = np.median(flat, axis=0)
+    assert (np.abs(flat.astype(int) - bg).sum(axis=1) > 60).mean() > 0.01, where
+
+
+def clean(load, url: str) -> None:
+    assert load.console_errors == [], load.console_errors
+    assert load.exceptions == [], load.exceptions
+    assert load.log_errors == [], load.log_errors
+    assert load.off_file(url) == [], load.off_file(url)
+    assert load.failed == [], load.failed
+
+
+@pytest.mark.parametrize("scenario", ["reference", "crash", "skeleton"])
+def test_report_loads_clean(browser, pages, scenario, tmp_path):
+    path = pages[scenario] / "report.html"
+    load = browser.load(path)
+    clean(load, path.resolve().as_uri())
+    assert load.title.startswith(f"Grade: {scenario}.zip")
+    assert "Rubric" in load.text and "Deductions" in load.text
+    not_blank(load.png, tmp_path / f"report-{scenario}.png")
+
+
+@pytest.mark.parametrize("scenario", ["reference", "skeleton"])
+def test_checkoff_sheet_loads_clean(browser, pages, scenario, tmp_path):
+    path = pages[scenario] / "checkoff.html"
+    load = browser.load(path)
+    clean(load, path.resolve().as_uri())
+    assert "Map of the code" in load.text and "Questions" in load.text
+    not_blank(load.png, tmp_path / f"checkoff-{scenario}.png")
+
+
+def test_report_fits_a_phone(browser, pages, tmp_path):
+    path = pages["reference"] / "report.html"
+    load = browser.load(path, width=390)
+    clean(load, path.resolve().as_uri())
+    # Wide tables scroll inside their own box; the page itself does not scroll sideways.
+    assert load.scroll_width <= load.viewport_width + 1, (load.scroll_width, load.viewport_width)
+    not_blank(load.png, tmp_path / "report-phone.png")
+
+
+def test_the_harness_sees_errors_requests_and_blank_pages(browser, tmp_path):
+    bad = tmp_path / "bad.html"
+    bad.write_text('<!DOCTYPE html><html><body><p>x</p><img src="http://127.0.0.1:9/a.png">'
+                   "<script>console.error('boom'); undefined_fn();</script></body></html>")
+    load = browser.load(bad)
+    assert any("boom" in e for e in load.console_errors)
+    assert load.exceptions
+    assert "http://127.0.0.1:9/a.png" in load.off_file(bad.resolve().as_uri())
+    blank = tmp_path / "blank.html"
+    blank.write_text("<!DOCTYPE html><html><body style='background:#fff'></body></html>")
+    with pytest.raises(AssertionError, match="one colour"):
+        not_blank(browser.load(blank).png, tmp_path / "blank.png")
