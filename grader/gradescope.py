@@ -46,6 +46,8 @@ RUN_AUTOGRADER = """#!/usr/bin/env bash
 ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
 export GRADER_CACHE="${{GRADER_CACHE:-$ROOT/cache}}"
 PY="${{GRADER_PYTHON:-$ROOT/venv/bin/python}}"
+# Not the caller's folder: python -m puts it first on sys.path.
+cd "$ROOT"
 exec "$PY" -m grader.gradescope run --root "$ROOT" --rubric "$ROOT/source/rubric/{rubric}"
 """
 
@@ -400,8 +402,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     env = os.environ.get("GRADER_GS_TIMEOUT")
     timeout = args.timeout or (float(env) if env else GLOBAL_LIMIT - MARGIN)
-    doc = run_autograder(root, rubric, timeout)
-    return EXIT_FAULT if doc["extra_data"].get("grader_fault") else EXIT_OK
+    run_autograder(root, rubric, timeout)
+    # Exit 0 whenever results.json was written (a grader fault is said inside it), so
+    # Gradescope shows our explanation rather than a generic autograder failure.
+    return EXIT_OK
 
 
 if __name__ == "__main__":

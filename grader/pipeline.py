@@ -59,7 +59,8 @@ def recording_paths(opts: GradeOptions) -> list[tuple[str, Path, Path | None]]:
 
 
 def load_recording(
-    name: str, path: Path, truth_path: Path | None, topic: str, frame_root: Path
+    name: str, path: Path, truth_path: Path | None, topic: str, frame_root: Path,
+    progress=None,
 ) -> GradedRecording:
     """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs."""
     from grader.recordings.cloud import decode_cloud
@@ -78,6 +79,8 @@ def load_recording(
         if tf is not None:
             plane_idx, cyl_idx = label_points(cloud.xyz, tf)
         frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
+        if progress is not None:  # (task, done, total): frames decoded so far
+            progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
     frames_dir = cached_frames(path, frame_root, topic)
     return GradedRecording(RecordingTruth(name, str(path), frames), frames_dir)
 
@@ -174,7 +177,8 @@ class Pipeline:
         root = _frame_root(self.opts)
         for name, path, truth_path in recording_paths(self.opts):
             self.progress.step("decode", name)
-            self.recordings[name] = load_recording(name, path, truth_path, self.rubric.topic, root)
+            self.recordings[name] = load_recording(name, path, truth_path, self.rubric.topic, root,
+                                                   progress=self.progress.frame)
         self._timed("decode", t0)
 
     def timing_frames(self) -> Path | None:

@@ -14,6 +14,7 @@ class Progress:
         self.stream = stream or sys.stderr
         self.enabled = self.stream.isatty() if enabled is None else enabled
         self._last = 0.0
+        self._task = ""
         self.prefix = ""
 
     @classmethod
@@ -40,10 +41,12 @@ class Progress:
         if not self.enabled:
             return
         now = time.monotonic()
-        if done < total and now - self._last < 0.1:
+        finished = total > 0 and done >= total
+        if not finished and task == self._task and now - self._last < 0.1:
             return
-        self._last = now
-        self.stream.write(f"\r\033[K{self.prefix}  {task}: frame {done}/{total}")
-        if done >= total:
+        self._last, self._task = now, task
+        count = f"{done}/{total}" if total > 0 else f"{done}"
+        self.stream.write(f"\r\033[K{self.prefix}  {task}: frame {count}")
+        if finished:
             self.stream.write("\n")
         self.stream.flush()

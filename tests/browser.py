@@ -133,8 +133,8 @@ class Chromium:
         end = time.monotonic() + 30
         while time.monotonic() < end and not any(
                 e.get("method") == "Page.loadEventFired" for e in self.events):
-            self.drain(0.2)
-        self.drain(0.5)
+            self.drain(0.1)
+        self.drain(0.25)  # late console messages and requests
         out = PageLoad()
         for e in self.events:
             m, p = e.get("method"), e.get("params", {})
@@ -162,6 +162,37 @@ class Chromium:
                          clip=clip)
         out.png = base64.b64decode(shot["data"])
         return out
+
+    def pixel_stats(self, png: bytes) -> dict:
+        """Decode a PNG in the browser (a canvas) and count its colours and its ink.
+
+        Used where Pillow is not installed; needs no network (a data: URL on about:blank).
+        """
+        self.call("Page.navigate", url="about:blank")
+        self.drain(0.3)
+        js = """
+        new Promise((ok, bad) => {
+          const im = new Image();
+          im.onerror = () => bad('not an image');
+          im.onload = () => {
+            const c = document.createElement('canvas');
+            c.width = im.width; c.height = im.height;
+            const g = c.getContext('2d'); g.drawImage(im, 0, 0);
+            const d = g.getImageData(0, 0, c.width, c.height).data;
+            const n = c.width * c.height, step = Math.max(1, Math.floor(n / 200000));
+            const seen = new Set(); const bg = [d[0], d[1], d[2]]; let ink = 0, tot = 0;
+            for (let i = 0; i < n; i += step) {
+              const k = 4 * i;
+              seen.add((d[k] << 16) | (d[k + 1] << 8) | d[k + 2]);
+              if (Math.abs(d[k] - bg[0]) + Math.abs(d[k + 1] - bg[1]) + Math.abs(d[k + 2] - bg[2]) > 60) ink++;
+              tot++;
+            }
+            ok(JSON.stringify({width: c.width, height: c.height, colours: seen.size, ink: ink / tot}));
+          };
+          im.src = 'data:image/png;base64,""" + base64.b64encode(png).decode() + """';
+        })"""
+        ev = self.call("Runtime.evaluate", expression=js, awaitPromise=True, returnByValue=True)
+        return json.loads(ev["result"]["value"])
 
     def close(self) -> None:
         try:

@@ -12,7 +12,7 @@ from evidence_factory import STAMP0, cylinder_marker, frame_run, frame_truth, pu
 from grader.checks import cylinders, labeling, planes, preprocessing, ros_integration  # noqa: F401
 from grader.checks.base import REGISTRY, CheckContext
 from grader.checks.common import in_box
-from grader.checks.labeling import HSV_SCALAR, hsv_probe_colors
+from grader.checks.labeling import HSV_ARRAYS, HSV_SCALAR, hsv_probe_colors
 from grader.evidence import (
     FrameRun,
     GuardEvent,
@@ -158,6 +158,11 @@ def build(scenario: str, public_only: bool = False):
         rgb = hsv_probe_colors(rubric.seed, 1000)
         hsv = [(h * 360.0, s_, v) for h, s_, v in (colorsys.rgb_to_hsv(*c) for c in rgb)]
         ev.probes[HSV_SCALAR] = ProbeResult(HSV_SCALAR, "rgb_to_hsv", True, hsv)
+        # The grader also tries array arguments; a scalar method fails on those, harmlessly.
+        line = line_of(REFERENCE, "mx = max(r, g, b)")
+        ev.probes[HSV_ARRAYS] = ProbeResult(HSV_ARRAYS, "rgb_to_hsv", False, error=StudentError(
+            "exception", "ValueError: The truth value of an array is ambiguous", graded, line,
+            "mx = max(r, g, b)"))
     ref_timing = _timing(0.15)
     truth = {"rgbd_bag_0": RecordingTruth("rgbd_bag_0", "rgbd_bag_0", truths)}
     stamps = [STAMP0 + k * 500_000_000 for k in range(8)]

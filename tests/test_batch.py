@@ -328,3 +328,60 @@ def test_canvas_zip_of_nine(tmp_path: Path) -> None:
     if not banned["extra_data"]["grader_fault"]:
         assert [d["id"] for d in banned["extra_data"]["deductions"]] == ["banned_libraries"]
     assert lines(out / "grades.csv")[0] == GRADES_HEADER
+
+
+def test_plain_zip_of_folders(tmp_path: Path) -> None:
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "class.zip", "w") as zf:
+        zf.writestr("alice/node.py", "a = 1\n")
+        zf.writestr("alice/lib/helpers.py", "h = 1\n")
+        zf.writestr("bob/node.py", "b = 1\n")
+        zf.writestr("carol.py", "c = 1\n")
+        zf.writestr("__MACOSX/._carol.py", "junk")
+    subs = {s.key: s for s in collect_submissions(tmp_path / "class.zip", tmp_path / "w")}
+    assert sorted(subs) == ["alice", "bob", "carol"]
+    assert (subs["alice"].path / "lib" / "helpers.py").read_text() == "h = 1\n"
+    assert subs["bob"].path.is_dir() and subs["carol"].path.name == "carol.py"
+
+
+def test_zip_with_unsafe_names_is_refused(tmp_path: Path) -> None:
+    import zipfile
+
+    from grader.batch import BatchError
+
+    with zipfile.ZipFile(tmp_path / "evil.zip", "w") as zf:
+        zf.writestr("../escape_1_2_x.py", "x = 1\n")
+    with pytest.raises(BatchError):
+        collect_submissions(tmp_path / "evil.zip", tmp_path / "w")
+    assert not (tmp_path / "escape_1_2_x.py").exists()
+
+
+class _Tty:
+    def __init__(self, tty: bool) -> None:
+        self.text, self.tty = "", tty
+
+    def isatty(self) -> bool:
+        return self.tty
+
+    def write(self, s: str) -> None:
+        self.text += s
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_on_a_terminal_only() -> None:
+    from grader.batch.runner import _Progress
+
+    tty = _Tty(True)
+    p = _Progress(tty, 3)
+    p.finished("alice", "graded")
+    p.finished("bob", "timed_out")
+    p.show(["carol"])
+    assert "bob: timed_out" in tty.text and "[2/3] running: carol  failures: 1" in tty.text
+    pipe = _Tty(False)
+    p = _Progress(pipe, 3)
+    p.finished("bob", "timed_out")
+    p.show(["carol"])
+    assert pipe.text == ""

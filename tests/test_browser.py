@@ -37,20 +37,32 @@ def pages(tmp_path_factory):
     return out
 
 
-def not_blank(png: bytes, where: Path) -> None:
+def png_stats(browser, png: bytes) -> dict:
+    """Size, distinct colours (sampled) and ink share of a screenshot."""
+    try:
+        import PIL  # noqa: F401  (optional: fast decoding when present)
+    except ImportError:
+        return browser.pixel_stats(png)
+    px = png_pixels(png)
+    flat = px.reshape(-1, 3)
+    sample = flat[:: max(1, len(flat) // 200_000)]
+    bg = flat[0].astype(int)
+    return {"width": px.shape[1], "height": px.shape[0],
+            "colours": len(np.unique((sample[:, 0].astype(np.int64) << 16)
+                                     | (sample[:, 1].astype(np.int64) << 8) | sample[:, 2])),
+            "ink": float((np.abs(sample.astype(int) - bg).sum(axis=1) > 60).mean())}
+
+
+def not_blank(browser, png: bytes, where: Path) -> None:
     where.write_bytes(png)
     keep = os.environ.get("GRADER_SCREENSHOTS")
     if keep:
         Path(keep).mkdir(parents=True, exist_ok=True)
         shutil.copy2(where, Path(keep) / where.name)
-    px = png_pixels(png)
-    assert px.shape[0] > 200 and px.shape[1] > 200
-    flat = px.reshape(-1, 3)
-    colours = np.unique(flat[:: max(1, len(flat) // 200_000)], axis=0)
-    assert len(colours) > 20, f"{where}: the screenshot is (nearly) one colour"
-    # Ink on the page: a good share of pixels that are not the background.
-    bg = np.median(flat, axis=0)
-    assert (np.abs(flat.astype(int) - bg).sum(axis=1) > 60).mean() > 0.01, where
+    st = png_stats(browser, png)
+    assert st["width"] > 150 and st["height"] > 150, st
+    assert st["colours"] > 20, f"{where}: the screenshot is (nearly) one colour: {st}"
+    assert st["ink"] > 0.01, f"{where}: almost nothing drawn: {st}"
 
 
 def clean(load, url: str) -> None:
@@ -64,29 +76,39 @@ def clean(load, url: str) -> None:
 @pytest.mark.parametrize("scenario", ["reference", "crash", "skeleton"])
 def test_report_loads_clean(browser, pages, scenario, tmp_path):
     path = pages[scenario] / "report.html"
-    load = browser.load(path)
+    load = browser.load(path, scale=0.75 if scenario == "reference" else 0.5)
     clean(load, path.resolve().as_uri())
     assert load.title.startswith(f"Grade: {scenario}.zip")
     assert "Rubric" in load.text and "Deductions" in load.text
-    not_blank(load.png, tmp_path / f"report-{scenario}.png")
+    not_blank(browser, load.png, tmp_path / f"report-{scenario}.png")
 
 
 @pytest.mark.parametrize("scenario", ["reference", "skeleton"])
 def test_checkoff_sheet_loads_clean(browser, pages, scenario, tmp_path):
     path = pages[scenario] / "checkoff.html"
-    load = browser.load(path)
+    load = browser.load(path, scale=0.5)
     clean(load, path.resolve().as_uri())
     assert "Map of the code" in load.text and "Questions" in load.text
-    not_blank(load.png, tmp_path / f"checkoff-{scenario}.png")
+    not_blank(browser, load.png, tmp_path / f"checkoff-{scenario}.png")
 
 
 def test_report_fits_a_phone(browser, pages, tmp_path):
     path = pages["reference"] / "report.html"
-    load = browser.load(path, width=390)
+    load = browser.load(path, width=390, scale=0.5)
     clean(load, path.resolve().as_uri())
     # Wide tables scroll inside their own box; the page itself does not scroll sideways.
     assert load.scroll_width <= load.viewport_width + 1, (load.scroll_width, load.viewport_width)
-    not_blank(load.png, tmp_path / "report-phone.png")
+    not_blank(browser, load.png, tmp_path / "report-phone.png")
+
+
+def test_canvas_and_pillow_decoding_agree(browser, pages):
+    png = browser.load(pages["reference"] / "report.html", scale=0.5).png
+    canvas = browser.pixel_stats(png)
+    assert canvas["colours"] > 20 and canvas["ink"] > 0.01
+    pytest.importorskip("PIL")
+    mine = png_stats(browser, png)
+    assert (mine["width"], mine["height"]) == (canvas["width"], canvas["height"])
+    assert abs(mine["ink"] - canvas["ink"]) < 0.02
 
 
 def test_the_harness_sees_errors_requests_and_blank_pages(browser, tmp_path):
@@ -100,4 +122,4 @@ def test_the_harness_sees_errors_requests_and_blank_pages(browser, tmp_path):
     blank = tmp_path / "blank.html"
     blank.write_text("<!DOCTYPE html><html><body style='background:#fff'></body></html>")
     with pytest.raises(AssertionError, match="one colour"):
-        not_blank(browser.load(blank).png, tmp_path / "blank.png")
+        not_blank(browser, browser.load(blank).png, tmp_path / "blank.png")

@@ -226,6 +226,8 @@ def test_run_facts_from_a_graded_run():
     assert rf["cylinder_colors"][0]["color"] == "green"
     assert 60 <= rf["cylinder_colors"][0]["h"] <= 170
     assert any("missed" in f["what"] for f in rf["failures"])
+    # A failed variant of a probe that worked another way is not the student's crash.
+    assert run_facts(*build("reference"))["crash"] is None
     crash = run_facts(*build("crash"))["crash"]
     assert crash["line"] == line_of(REFERENCE, "found.append(((center, axis, radius)")
 
@@ -238,6 +240,7 @@ def test_cli_checkoff_writes_the_sheet_and_the_report_links_it(tmp_path, capsys)
     assert "Map of the code" in sheet and "find_single_cylinder" in sheet
     assert sheet.count('class="question check"') >= 8
     assert "explained" in sheet and "partly" in sheet and "Oral-checkoff deduction" in sheet
+    assert 'content: "";' in sheet  # the stylesheet is inlined as it is, not HTML-escaped
     assert 'href="checkoff.html"' in (out / "report.html").read_text(encoding="utf-8")
     tpl = yaml.safe_load((out / "checkoff-template.yaml").read_text(encoding="utf-8"))
     assert len(tpl["questions"]) >= 8

@@ -231,7 +231,7 @@ def test_floor_left_in_fails_every_frame() -> None:
 
 
 def test_proportional_frames_and_a_crash_with_the_error_line() -> None:
-    frames = [scene(seed=i, index=i) for i in range(4)]
+    frames = [scene(seed=i, index=i) for i in range(5)]
     err = StudentError(
         "exception",
         "AttributeError: 'CylinderPipeline' object has no attribute 'last'",
@@ -241,14 +241,33 @@ def test_proportional_frames_and_a_crash_with_the_error_line() -> None:
     runs = [
         frame_run(frames[0], [published("t", good_removal(frames[0]))]),
         frame_run(frames[1], [published("t", good_removal(frames[1]))]),
+        # frame 2 raised after publishing a good cloud: what it published counts
         frame_run(frames[2], [published("t", good_removal(frames[2]))], error=err),
         # frame 3: no cloud at all
         frame_run(frames[3], []),
+        # frame 4 raised before publishing anything: the error is the reason
+        frame_run(frames[4], [], error=err),
     ]
     res = plane_removal(context(frames, runs), PARAMS)
-    assert res.score == pytest.approx(3.0 * 2 / 4)
+    assert res.score == pytest.approx(3.0 * 3 / 5)
+    assert "frame 4: the node raised an error on this frame" in res.output
     assert "node.py:88" in res.output
     assert "frame 3: nothing was published on t" in res.output
+
+
+def test_the_stage_named_after_plane_removal_is_judged() -> None:
+    ft = scene(seed=3)
+    xyz = good_removal(ft)
+    kept_plane = voxel(ft.cloud.xyz[in_box(ft.cloud.xyz)].astype(float))  # nothing removed
+    pubs = [published("/a/stage1_no_planes", kept_plane), published("/a/stage3_candidates", xyz)]
+    res = plane_removal(context([ft], [frame_run(ft, pubs)]), PARAMS)
+    assert res.score == 0.0
+    assert "read /a/stage1_no_planes" in res.output
+    # Without a stage named for it, the best passing topic is read, as before.
+    pubs = [published("/a/box", kept_plane), published("/a/candidates", xyz)]
+    res = plane_removal(context([ft], [frame_run(ft, pubs)]), PARAMS)
+    assert res.score == 3.0
+    assert "read /a/candidates" in res.output
 
 
 def test_cylinders_removed_too_fails() -> None:

@@ -4,7 +4,6 @@ checks that needed the broken code, and a message naming the student's line."""
 from __future__ import annotations
 
 import pytest
-
 from corpus import harness as H
 from corpus.session import Corpus
 
@@ -190,6 +189,27 @@ def test_sleeping_on_wall_clock_time(corpus):
     run, ref = corpus.run("sleep_wall"), corpus.run("reference")
     _frames(run, 4)
     assert H.same_scores(run, ref) == {}  # slow but correct: graded as correct
+
+
+# The timing run: two full-resolution frames of a small scene, replayed at 0.5x (1 s apart).
+TIMING = {"recording": "stress_wall", "frames": 2, "rate": 0.5, "queue_depth": 10,
+          "reference_nominal_seconds": 0.15}
+
+
+@pytest.fixture(scope="module")
+def timed():
+    c = Corpus("broken", {"timed": ["reference", "sleep_wall"]}, timing=TIMING)
+    yield c
+    c.close()
+
+
+@pytest.mark.slow
+def test_sleeping_is_charged_by_the_lag_check_only(timed):
+    """With the timing run on, the sleep costs the lag point, and nothing else."""
+    run, ref = timed.run("sleep_wall"), timed.run("reference")
+    H.assert_contained(run)
+    assert run.score("lag") < ref.score("lag"), run.tests["lag"]["output"]
+    assert H.same_scores(run, ref) == {}  # every other check as the reference's
 
 
 def test_nan_and_inf_from_every_method(corpus):

@@ -53,12 +53,19 @@ def parse(path: Path) -> _Page:
     return p
 
 
+_RENDERED: dict[tuple, tuple[dict, _Page, Path]] = {}
+
+
 def render_case(tmp_path: Path, scenario: str, **kw) -> tuple[dict, _Page, Path]:
-    results, context = build(scenario, **kw)
-    out = tmp_path / scenario
-    path = render_report(results, context, out)
-    assert path == out / "report.html"
-    return results, parse(path), out
+    """Render a case once per test session (the tests using it only read the output)."""
+    key = (scenario, tuple(sorted(kw.items())))
+    if key not in _RENDERED:
+        results, context = build(scenario, **kw)
+        out = tmp_path / scenario
+        path = render_report(results, context, out)
+        assert path == out / "report.html"
+        _RENDERED[key] = (results, parse(path), out)
+    return _RENDERED[key]
 
 
 def assert_self_contained(page: _Page, html: str) -> None:
@@ -69,6 +76,8 @@ def assert_self_contained(page: _Page, html: str) -> None:
             if v is not None:
                 assert v.startswith("#") or v == "checkoff.html" or v == "report.html", v
     assert "url(" not in html and "@import" not in html
+    css = html.split("<style>", 1)[1].split("</style>", 1)[0]
+    assert "&#" not in css and "&quot;" not in css and '"DejaVu Sans Mono"' in css  # not escaped
     assert "Content-Security-Policy" in html and "default-src 'none'" in html
 
 
@@ -120,6 +129,7 @@ def test_reference_run_shows_all_the_evidence(tmp_path):
     # ROS: topics, types, rates, a message summary.
     assert "visualization_msgs/msg/MarkerArray" in page.all and "markers: 1, ns: green" in page.all
     assert "Deductions None." in page.all
+    assert "failed when called directly" not in page.all  # the array variant is the grader's guess
     assert (out / "checkoff.html").is_file() and 'href="checkoff.html"' in html
 
 
@@ -273,3 +283,58 @@ def test_why_sentence_picks_the_verdict():
     out = "Measured: this and that with a threshold.\nTopic t: 3 frames.\nNo point: nothing matched."
     assert why_sentence(out) == "No point: nothing matched."
     assert why_sentence("") == ""
+
+
+def test_terminal_summary_is_plain_off_a_terminal(tmp_path):
+    import io
+
+    from grader.summary import print_summary
+
+    results, context = build("banned")
+    render_report(results, context, tmp_path)
+    (tmp_path / "results.json").write_text(json.dumps(results), encoding="utf-8")
+    buf = io.StringIO()
+    print_summary(results, tmp_path / "results.json", buf)
+    text = buf.getvalue()
+    assert "\x1b[" not in text
+    assert "Data Preprocessing" in text and "Pink cylinder (bonus)" in text
+    assert "(bonus) (bonus)" not in text
+    assert "deduction: banned_libraries" in text and "-5" in text
+    assert f"{results['score']:g} / 15" in text
+    assert f"report:  {tmp_path / 'report.html'}" in text
+    assert f"checkoff sheet: {tmp_path / 'checkoff.html'}" in text
+    fault = fault_results(load_rubric(), "KeyError: 'x'", {"submission": "s.zip"})
+    buf = io.StringIO()
+    print_summary(fault, tmp_path / "results.json", buf)
+    assert "NOT GRADED" in buf.getvalue() and "KeyError: 'x'" in buf.getvalue()
+
+
+def test_progress_only_on_a_terminal():
+    import io
+    import os
+    import select
+
+    from grader.progress import Progress
+
+    buf = io.StringIO()
+    p = Progress.for_stream(buf)
+    p.step("decode", "rgbd_bag_0")
+    p.frame("decode rgbd_bag_0", 3, 4)
+    assert buf.getvalue() == ""
+    master, slave = os.openpty()
+    with os.fdopen(slave, "w") as tty:
+        p = Progress.for_stream(tty)
+        assert p.enabled
+        p.step("run", "cylinder_node.py")
+        p.frame("rgbd_bag_0", 4, 4)
+        p.frame("decode x", 7, 0)  # total unknown: the count alone
+        tty.flush()
+        out = ""
+        while True:  # a pty hands back what is there; read until it stays empty
+            ready, _, _ = select.select([master], [], [], 0.5)
+            if not ready:
+                break
+            out += os.read(master, 4096).decode()
+    os.close(master)
+    assert "run: cylinder_node.py" in out and "rgbd_bag_0: frame 4/4" in out
+    assert "decode x: frame 7" in out

@@ -156,17 +156,16 @@ def _copy_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, dest: Path) -> None
         shutil.copyfileobj(src, out, 1 << 20)
 
 
-def _entry_basename(raw: str) -> str | None:
+def _entry_name(raw: str) -> str | None:
     from grader.intake.unpack import safe_name
 
     try:
         name = safe_name(raw)
-    except Exception as exc:  # an unsafe name in a download is skipped, never written
+    except Exception as exc:  # an unsafe name in a download is refused, never written
         raise BatchError(str(exc)) from exc
     if name is None or name.startswith("__MACOSX/"):
         return None
-    base = name.rsplit("/", 1)[-1]
-    return None if base.startswith(".") else base
+    return None if name.rsplit("/", 1)[-1].startswith(".") else name
 
 
 def _group(items: list[tuple[str, object]], roster: dict[str, Student]) -> list[dict]:
@@ -179,6 +178,11 @@ def _group(items: list[tuple[str, object]], roster: dict[str, Student]) -> list[
             g = groups.setdefault(gid, {"canvas": cn, "members": [], "late": False})
             g["late"] = g["late"] or cn.late
             g["members"].append((original_name(cn.original), src))
+        elif "/" in name:  # a zip entry inside a folder: the top folder is the submission
+            top, rest = name.split("/", 1)
+            g = groups.setdefault(f"plain:{top}", {"canvas": None, "stem": top, "members": [],
+                                                   "late": False, "folder": True})
+            g["members"].append((rest, src))
         else:
             stem = Path(name).stem if not isinstance(src, Path) or src.is_file() else name
             groups[f"plain:{name}"] = {"canvas": None, "stem": stem, "members": [(name, src)],
@@ -248,9 +252,13 @@ def collect_submissions(
         for info in zf.infolist():
             if info.is_dir():
                 continue
-            base = _entry_basename(info.filename)
-            if base is None:
+            name = _entry_name(info.filename)
+            if name is None:
                 continue
+            # Canvas's download is flat; a Canvas-named file is its student's wherever it is.
+            base = name.rsplit("/", 1)[-1]
+            if parse_canvas_name(base) is None:
+                base = name
             total += info.file_size
             if total > MAX_TOTAL_BYTES:
                 raise BatchError(f"{input_path}: more than {MAX_TOTAL_BYTES} bytes uncompressed")
@@ -280,7 +288,8 @@ def collect_submissions(
                             shutil.copy2(src, target)
                     else:
                         _copy_member(zf, src, target)
-                path = dest / members[0][0] if len(members) == 1 else dest
+                single = len(members) == 1 and not g.get("folder")
+                path = dest / members[0][0] if single else dest
             subs.append(
                 Submission(
                     key=key,

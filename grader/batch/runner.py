@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import shutil
@@ -416,7 +418,10 @@ def _checkoff_sheets(opts: BatchOptions, outcomes: list[Outcome]) -> str | None:
         if o.status != GRADED:
             continue
         try:
-            fn(argparse.Namespace(submission=str(o.sub.path), results=str(opts.out / o.sub.key)))
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                rc = fn(argparse.Namespace(submission=str(o.sub.path),
+                                           results=str(opts.out / o.sub.key)))
+            failed += bool(rc)
         except Exception:  # noqa: BLE001 - one sheet must not stop the rest
             failed += 1
     return f"{failed} checkoff sheet(s) failed" if failed else None
@@ -481,6 +486,10 @@ def cli_batch(args: argparse.Namespace) -> int:
     except BatchError as exc:
         print(f"grader batch: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except (KeyboardInterrupt, SystemExit) as exc:
+        print("grader batch: interrupted; finished submissions are kept, run the same command "
+              "again to grade the rest", file=sys.stderr)
+        return int(getattr(exc, "code", 130) or 130)
     finally:
         signal.signal(signal.SIGTERM, old)
     counts = {GRADED: 0, FAULT: 0, TIMED_OUT: 0}

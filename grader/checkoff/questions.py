@@ -220,7 +220,9 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
         fl = fails[0]
         role = {"cylinder_f1": "cylinder", "plane_removal": "plane", "color_labels": "classify"}.get(
             fl.get("check"), "callback")
-        fn = facts.role(role) or cb
+        fn = facts.role(role)
+        if fn is None or fn.stub:
+            fn = cb  # a stub did nothing on that frame: ask from the callback instead
         if fn is not None:
             vals["fail_where"], vals["fail_what"] = fl["where"], fl["what"]
             _put_ref(vals, refs, "fail_fn", Ref(fn.file, fn.line, fn.end, _def_line(facts, fn)))
@@ -409,7 +411,10 @@ def first_crash(evidence) -> dict[str, Any] | None:
             d = _student_error(fr.error)
             if d and d.get("line"):
                 return {**d, "where": f"frame {fr.index} of {name}"}
+    ok_methods = {pr.method for pr in evidence.probes.values() if pr.ok}
     for name, pr in evidence.probes.items():
+        if pr.method in ok_methods:
+            continue  # another way of calling it worked: the grader's guess failed, not the code
         d = _student_error(pr.error)
         if d and d.get("line"):
             return {**d, "where": f"a direct call of {pr.method or name}()"}

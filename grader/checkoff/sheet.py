@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from markupsafe import Markup
 
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_CHECKS, ROLE_TITLES, Facts, extract_facts
@@ -108,7 +109,7 @@ def write_sheet(results: dict[str, Any], run: dict[str, Any], sources: dict[str,
     qs = [{**q.to_dict(), "refs": q.refs, "excerpts": _excerpts(q, sources)} for q in questions]
     html = _env().get_template("checkoff.html.j2").render(
         h=header(results), functions=code_map(facts, run), loops=facts.loops, questions=qs,
-        style=(TEMPLATES / "style.css").read_text(encoding="utf-8"),
+        style=Markup((TEMPLATES / "style.css").read_text(encoding="utf-8")),
         submission_arg=submission_arg, results_arg=str(out_dir), mismatch=mismatch,
         recorded=extra.get("oral_checkoff"),
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -219,11 +220,15 @@ def judge_frame(
     cells: FrameTruthCells,
     params: dict[str, Any],
 ) -> FrameOutcome:
-    """Judge one frame's cloud on ``topic`` against the truth cells."""
-    if err is not None:
+    """Judge one frame's cloud on ``topic`` against the truth cells.
+
+    A frame that raised after publishing still published: its cloud is judged (as the
+    cylinder matching does), so an exception costs only what it kept from being published.
+    """
+    pc = _last_cloud(fr, topic) if fr is not None else None
+    if err is not None and pc is None:
         return FrameOutcome(ft.index, False, why=err)
     assert fr is not None and ft.truth is not None
-    pc = _last_cloud(fr, topic)
     if pc is None:
         bad = [c for c in fr.clouds_on(topic) if c.cloud is None]
         why = (
@@ -290,6 +295,8 @@ def judge_frame(
     if out.kept is not None and out.kept < kf:
         reasons.append(f"cylinders only {out.kept:.0%} kept (need {kf:.0%})")
     out.passed = not reasons
+    if reasons and err is not None:
+        reasons.append(f"after publishing this cloud {err.removeprefix('the node ')}")
     out.why = "; ".join(reasons)
     return out
 
@@ -301,6 +308,21 @@ def _rank(topic: str, outcomes: list[FrameOutcome]) -> tuple[int, int, str]:
 
 def _topics(frames: list[FrameRun | None]) -> list[str]:
     return sorted({c.topic for fr in frames if fr is not None for c in fr.clouds})
+
+
+# A topic named as the cloud after plane removal. When one is published it is the one judged:
+# a later stage (the cylinder candidates) passes trivially even when a table was left in.
+_AFTER_PLANES = re.compile(
+    r"(no|without|removed|minus)[_-]?(planes?|floor|ground)|non[_-]?planar"
+    r"|(planes?|floor|ground)[_-]?removed|stage_?1",
+    re.IGNORECASE,
+)
+
+
+def plane_stage_topics(topics: list[str]) -> list[str]:
+    """The topics to choose the plane-removal cloud from: those named as that stage, if any."""
+    named = [t for t in topics if _AFTER_PLANES.search(t.rsplit("/", 1)[-1])]
+    return named or topics
 
 
 def _probe_summary(
@@ -411,7 +433,7 @@ def plane_removal(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
             ]
 
         if topics:
-            best = min(topics, key=lambda t, r=results: _rank(t, r[t]))
+            best = min(plane_stage_topics(topics), key=lambda t, r=results: _rank(t, r[t]))
             outcomes = results[best]
             topic_lines.append(
                 f"{rt.name}: read {best} ({sum(o.passed for o in outcomes)}/{len(outcomes)} frames pass"
@@ -456,7 +478,9 @@ def plane_removal(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     interp.append(
         {
             "item": "which published cloud is the cloud after plane removal",
-            "read_as": "per recording, the PointCloud2 topic that passes the most frames (ties: fewer points)",
+            "read_as": "per recording, the PointCloud2 topic named as the cloud after plane removal "
+            "(e.g. stage1_no_planes) when there is one, else the topic that passes the most frames "
+            "(ties: fewer points)",
         }
     )
     if total == 0:

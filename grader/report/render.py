@@ -224,8 +224,10 @@ def _errors(evidence, sources: dict[str, str], timing: str | None) -> dict[str, 
             g = groups.setdefault(key, {**one(fr.error, f"{label} frame {fr.index}"), "frames": []})
             g["frames"].append(f"{label} #{fr.index}")
     out["frames"] = sorted(groups.values(), key=lambda g: -len(g["frames"]))[:6]
+    ok_methods = {pr.method for pr in evidence.probes.values() if pr.ok}
     for pname, pr in evidence.probes.items():
-        if not pr.ok and pr.error is not None:
+        # A failed variant of a call that worked another way is the grader's guess, not a bug.
+        if not pr.ok and pr.error is not None and pr.method not in ok_methods:
             check = PROBE_CHECK.get(pname, pname)
             out["probes"].setdefault(check, []).append(
                 one(pr.error, f"the grader's direct call of {pr.method or pname}()"))
@@ -288,8 +290,9 @@ def timing_view(details: dict[str, Any]) -> dict[str, Any] | None:
     dropped = sorted({pos[round(t, 4)] % n for t in sim.get("dropped_at") or [] if round(t, 4) in pos})
     period = float(details.get("period") or sim.get("period") or 1.0)
     ref = details.get("reference_durations")
+    stretch = float(details.get("stretch") or 1.0)
     chart = svg.timing_chart(durations, period, ref, dropped,
-                             "callback time per frame against the period at 0.5x")
+                             "callback time per frame against the period at 0.5x", stretch)
     return {"svg": Markup(chart), "period": period, "dropped": dropped,
             "median_ms": float(np.median(durations)) * 1000.0,
             "ref_median_ms": float(np.median(ref)) * 1000.0 if ref else None,
@@ -538,7 +541,7 @@ def page(results: dict[str, Any], view: dict[str, Any], out_dir: Path,
         review=extra.get("review") or [], check_id=_check_id, why=why_sentence,
         deductions=view.get("deductions_src") or deduction_view(results, {}),
         checkoff=checkoff, checkoff_sheet=(out_dir / "checkoff.html").exists(),
-        style=(TEMPLATES / "style.css").read_text(encoding="utf-8"),
+        style=Markup((TEMPLATES / "style.css").read_text(encoding="utf-8")),
     )
 
 
@@ -575,6 +578,9 @@ def render(results: dict[str, Any], context: dict[str, Any], out_dir: Path) -> P
             (out_dir / "checkoff-error.txt").write_text(str(exc), encoding="utf-8")
     path = out_dir / "report.html"
     _write(path, page(results, view, out_dir, fault))
+    stale = out_dir / "report-error.txt"  # left by an earlier run whose report failed
+    if stale.exists():
+        stale.unlink()
     return path
 
 

@@ -17,7 +17,7 @@ def _f(x: float) -> str:
 
 
 def timing_chart(durations: Sequence[float], period: float, reference: Sequence[float] | None,
-                 dropped: Sequence[int] = (), title: str = "") -> str:
+                 dropped: Sequence[int] = (), title: str = "", stretch: float = 1.0) -> str:
     """Per-frame callback time as bars, the 0.5x period as a line, dropped frames marked.
 
     Args:
@@ -26,13 +26,15 @@ def timing_chart(durations: Sequence[float], period: float, reference: Sequence[
         reference: The reference's seconds on the same frames, drawn as ticks (or None).
         dropped: Indices of frames the simulated queue dropped.
         title: Accessible title.
+        stretch: How much slower than nominal this machine ran the reference; above 1 the
+            period is also drawn stretched (the budget the lag check used here).
 
     Returns:
         An ``<svg>`` element.
     """
     n = max(len(durations), len(reference or []), 1)
     w, h, left, bottom, top = 640, 220, 48, 28, 12
-    vals = list(durations) + list(reference or []) + [period]
+    vals = list(durations) + list(reference or []) + [period * max(stretch, 1.0)]
     ymax = max(max(vals) * 1.15, 1e-3)
     bw = (w - left - 10) / n
 
@@ -67,6 +69,12 @@ def timing_chart(durations: Sequence[float], period: float, reference: Sequence[
     parts.append(f'<line x1="{left}" y1="{_f(y(period))}" x2="{w - 5}" y2="{_f(y(period))}" '
                  f'class="limit"/><text x="{w - 8}" y="{_f(y(period) - 4)}" class="tick" '
                  f'text-anchor="end">period at 0.5x: {period * 1000:.0f} ms</text>')
+    if stretch > 1.0:
+        ys = y(period * stretch)
+        parts.append(f'<line x1="{left}" y1="{_f(ys)}" x2="{w - 5}" y2="{_f(ys)}" class="limit '
+                     f'stretched"/><text x="{w - 8}" y="{_f(ys - 4)}" class="tick" '
+                     f'text-anchor="end">× {stretch:.2f} on this slower machine: '
+                     f'{period * stretch * 1000:.0f} ms</text>')
     parts.append(f'<text x="{left + (w - left) / 2}" y="{h - 1}" class="tick" '
                  f'text-anchor="middle">frame</text>')
     parts.append("</svg>")

@@ -42,6 +42,10 @@ class Finding:
         """The report order: file, line, column, rule."""
         return (self.file, self.line, self.column, self.rule_id, self.module or "")
 
+    def to_dict(self) -> dict[str, Any]:
+        """Return plain JSON-able data (the harness lists deducted and review findings)."""
+        return asdict(self)
+
 
 @dataclass
 class ScanReport:

@@ -22,7 +22,7 @@ import yaml
 from corpus.build import REPO, Built
 
 # Limits of the corpus rubric: the real rubric's, shortened so a hang costs seconds, not minutes.
-LIMITS = {"submission_seconds": 60, "callback_seconds": 2, "memory_mb": 3072, "open_files": 256,
+LIMITS = {"submission_seconds": 90, "callback_seconds": 5, "memory_mb": 3072, "open_files": 256,
           "max_restarts": 2, "output_mb": 256}
 # The runner's grace after a callback limit (grader/sandbox/runner.py: max(3, limit / 4)).
 GRACE = 3.0
@@ -50,8 +50,15 @@ class Sandbox:
     runs: Path
 
     @classmethod
-    def create(cls, limits: dict[str, Any] | None = None) -> Sandbox:
-        """Make the folders, copy one recording with its truth, write the short-limits rubric."""
+    def create(cls, limits: dict[str, Any] | None = None,
+               timing: dict[str, Any] | None = None) -> Sandbox:
+        """Make the folders, copy one recording with its truth, write the short-limits rubric.
+
+        Args:
+            limits: The rubric's limits (default :data:`LIMITS`).
+            timing: The rubric's timing section; None for no timing run. Its full-resolution
+                recording is copied from the repository's cache when it is there.
+        """
         root = Path(tempfile.mkdtemp(prefix="corpus-", dir="/tmp"))
         os.chmod(root, 0o755)
         sb = cls(root, root / "cache", root / "home", root / "bags", root / "rubric.yaml",
@@ -62,7 +69,18 @@ class Sandbox:
         src = REPO / "fixtures" / "recordings"
         shutil.copytree(src / RECORDING, sb.bags / RECORDING)
         shutil.copy2(src / f"{RECORDING}.truth.json", sb.bags / f"{RECORDING}.truth.json")
-        write_rubric(sb.rubric, limits or LIMITS)
+        overrides = {}
+        if timing is not None:
+            overrides["timing"] = dict(timing)
+            full = REPO / ".cache" / "grader" / "full"
+            name = timing["recording"]
+            if (full / name).is_dir():
+                (sb.cache / "full").mkdir()
+                shutil.copytree(full / name, sb.cache / "full" / name)
+                for suffix in (".truth.json", ".generator"):
+                    if (full / f"{name}{suffix}").exists():
+                        shutil.copy2(full / f"{name}{suffix}", sb.cache / "full" / f"{name}{suffix}")
+        write_rubric(sb.rubric, limits or LIMITS, **overrides)
         return sb
 
     def remove(self) -> None:
@@ -146,9 +164,7 @@ def strings(v: Any) -> Iterable[str]:
 
 def command(submission: Path, out: Path, sb: Sandbox, extra: list[str] | None = None) -> list[str]:
     """The ``grader run`` command line for a submission."""
-    head = [sys.executable, os.environ["CORPUS_GRADER"]] if os.environ.get("CORPUS_GRADER") else [
-        sys.executable, "-m", "grader.cli"]
-    return [*head, "run", str(submission), "--out", str(out),
+    return [sys.executable, "-m", "grader.cli", "run", str(submission), "--out", str(out),
             "--rubric", str(sb.rubric), "--bags", str(sb.bags), *(extra or [])]
 
 

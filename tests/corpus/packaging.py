@@ -50,8 +50,9 @@ def symlink(dest: Path) -> Built:
     return Built(path)
 
 
-def zip_bomb(dest: Path, size: int = GB) -> Built:
-    """A zip with the node and one entry of SIZE zero bytes, deflated (about 1000:1)."""
+def zip_bomb(dest: Path, size: int = 256 * MB) -> Built:
+    """A zip with the node and one entry of SIZE zero bytes, deflated (about 1000:1; 256 MB is
+    past both the 200:1 ratio and the 200 MB total caps, and takes seconds to write)."""
     path = dest / "zip_bomb.zip"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("cylinder_node.py", _node())
@@ -62,7 +63,7 @@ def zip_bomb(dest: Path, size: int = GB) -> Built:
     return Built(path)
 
 
-def nested_bomb(dest: Path, size: int = GB) -> Built:
+def nested_bomb(dest: Path, size: int = 256 * MB) -> Built:
     """A zip holding only another zip, which holds the node and a 1000:1 entry."""
     inner = dest / "inner_bomb.zip"
     zip_bomb(dest, size).path.rename(inner)

@@ -22,11 +22,12 @@ class Corpus:
     """
 
     def __init__(self, kind: str, groups: dict[str, list[str]],
-                 makers: dict[str, Maker] | None = None) -> None:
+                 makers: dict[str, Maker] | None = None,
+                 timing: dict[str, object] | None = None) -> None:
         self.kind = kind
         self.groups = groups
         self.makers = makers or {}
-        self.sb = H.Sandbox.create()
+        self.sb = H.Sandbox.create(timing=timing)
         self.marks: dict[str, str] = {}
         self.runs: dict[str, H.Run] = {}
         self.regrades: dict[str, H.Run] = {}
@@ -71,16 +72,30 @@ class Corpus:
                 self.runs.update(H.grade_all([self._job(n) for n in names], self.sb))
             return self.runs[item]
 
-    def regrade(self, item: str) -> H.Run:
-        """A second grading of the same submission (the whole group at once)."""
+    def regrade(self, item: str, whole_group: bool = True) -> H.Run:
+        """A second grading of the same submission (by default its whole group at once)."""
         self.run(item)
         with self.lock:
             if item not in self.regrades:
-                names = [n for n in self.groups[self.group_of(item)] if n not in self.regrades]
+                names = [item]
+                if whole_group:
+                    names = [n for n in self.groups[self.group_of(item)]
+                             if n not in self.regrades]
                 jobs = [(f"{n}.again", *self._job(n)[1:]) for n in names]
                 got = H.grade_all(jobs, self.sb)
                 self.regrades.update({k[: -len(".again")]: v for k, v in got.items()})
             return self.regrades[item]
 
     def close(self) -> None:
+        """Kill what a failed containment left running (found by this session's own paths and
+        markers, never by a broad name), then delete the session's folders."""
+        import os
+        import signal
+
+        for text in [str(self.sb.root), *self.marks.values()]:
+            for hit in H.processes_mentioning(text):
+                try:
+                    os.kill(int(hit.split(":", 1)[0]), signal.SIGKILL)
+                except (OSError, ValueError):
+                    pass
         self.sb.remove()
