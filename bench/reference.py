@@ -7,7 +7,8 @@ reference node's ``listener_callback`` runs on a stand-in ``PointCloud2`` holdin
 bytes: decode (the skeleton's frombuffer), box filter, voxel grid, normals, plane removal,
 clustering, cylinder fits, colour labels, and every stage cloud and marker published. The
 per-frame time is the best of ``--repeat`` runs; the median over frames is reported against
-the 150 ms budget.
+the 150 ms budget, with the CPU time of the same runs (on a shared machine the wall time
+includes waiting for a core).
 
 In the same run, Open3D (``pip install open3d``; a bench-only dependency, never used at run
 time) does ``segment_plane`` + ``cluster_dbscan`` on the reference's own box-filtered,
@@ -32,12 +33,17 @@ from grader.recordings.truthmake import reference_file, stand_in_dir
 BUDGET_MS = 150.0
 
 
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
+def _best(fn, repeat: int, cpu: list[float] | None = None) -> float:
+    """Best wall time of ``repeat`` runs in ms; appends the CPU time of that run to ``cpu``."""
+    best, best_cpu = float("inf"), 0.0
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        if dt < best:
+            best, best_cpu = dt, dc
+    if cpu is not None:
+        cpu.append(best_cpu * 1000.0)
     return best * 1000.0
 
 
@@ -74,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     node = mod.CylinderProcessorNode()
     cfg = node.cfg
     all_ms: list[float] = []
+    all_cpu: list[float] = []
     ref_stage: list[float] = []
     o3d_stage: list[float] = []
     for name in args.names:
@@ -95,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
                 node.listener_callback(m)
                 _harness.drain()
 
-            per.append(_best(callback, args.repeat))
+            per.append(_best(callback, args.repeat, all_cpu))
 
             pts_v, colors_v = node.pipeline.last_stages["voxel"]
             normals = node.pipeline.estimate_normals(pts_v, k=cfg.normal_k)
@@ -118,7 +125,9 @@ def main(argv: list[str] | None = None) -> int:
               f"max {max(per):.0f} ms")
     med = statistics.median(all_ms)
     print(f"reference node, decode to markers: median {med:.0f} ms/frame over {len(all_ms)} "
-          f"frames (budget {BUDGET_MS:.0f} ms): {'OK' if med <= BUDGET_MS else 'OVER'}")
+          f"frames (budget {BUDGET_MS:.0f} ms): {'OK' if med <= BUDGET_MS else 'OVER'}; CPU "
+          f"time median {statistics.median(all_cpu):.0f} ms (the machine is shared: wall time "
+          f"includes waiting for a core)")
     if o3d_stage:
         o_med, r_med = statistics.median(o3d_stage), statistics.median(ref_stage)
         print(f"open3d {o3d.__version__} segment_plane + cluster_dbscan on the voxelized points: "

@@ -308,6 +308,7 @@ def gradescope_results(doc: dict[str, Any], rubric: Rubric) -> dict[str, Any]:
             "grader_fault": bool(extra.get("grader_fault")),
             "categories": cats,
             "review": [r for r in extra.get("review") or [] if r.get("kind") not in hidden],
+            "isolation": extra.get("isolation") or [],
         },
     }
 

@@ -291,7 +291,7 @@ class Pipeline:
             return
         t0 = time.monotonic()
         ws = self.tmp / "reference"
-        ws.mkdir()
+        ws.mkdir(mode=0o700)  # never readable by a student's (nobody) process
         shutil.copy2(ref, ws / "cylinder_node.py")
         job = SandboxJob(
             workspace=ws,

@@ -83,6 +83,8 @@ def grade(opts: GradeOptions) -> Graded:
     progress = opts.progress or Progress.for_stream(sys.stderr)
     opts.out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="grader-run-"))
+    # Traversable, not listable: a worker that drops to nobody must reach its workspace here.
+    tmp.chmod(0o711)
     meta: dict[str, Any] = {
         "submission": opts.label or opts.submission.name,
         "graded_file": None,

@@ -57,7 +57,16 @@ def results(out: Path) -> dict:
 
 
 def strip_timing(doc):
-    """results.json without the fields that hold measured times."""
+    """results.json without the fields that hold measured times.
+
+    The lag check's text quotes measured milliseconds, so only its score is compared.
+    """
+    if isinstance(doc, dict) and "tests" in doc:
+        doc = dict(doc)
+        doc["tests"] = [
+            {k: v for k, v in t.items() if k != "output"} if "lag" in t.get("tags", []) else t
+            for t in doc["tests"]
+        ]
     if isinstance(doc, dict):
         return {k: strip_timing(v) for k, v in doc.items() if k not in TIMING_KEYS}
     if isinstance(doc, list):

@@ -20,6 +20,7 @@ from batch_cases.cases import sources
 from grader.batch.runner import kill_tree
 
 NOBODY = 65534
+SYSTEM_PYTHON = f"/usr/bin/python{sys.version_info[0]}.{sys.version_info[1]}"
 TOP_KEYS = {"score", "execution_time", "output", "output_format", "test_output_format",
             "test_name_format", "visibility", "stdout_visibility", "extra_data", "tests",
             "leaderboard"}
@@ -82,7 +83,10 @@ def autograder(tmp_path_factory: pytest.TempPathFactory) -> dict:
             if mode:
                 os.chmod(src / info.filename, mode)
     venv = root / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    # A system Python (as on Gradescope's image) lets the worker really drop to nobody; this
+    # venv's own interpreter may live where nobody cannot read it.
+    base = SYSTEM_PYTHON if readable_by_nobody(Path(SYSTEM_PYTHON)) else sys.executable
+    subprocess.run([base, "-m", "venv", "--without-pip", str(venv)], check=True)
     (whl,) = src.glob("*.whl")
     subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
                     "install", "-q", "--no-deps", "--no-index", str(whl)], check=True)
@@ -90,6 +94,11 @@ def autograder(tmp_path_factory: pytest.TempPathFactory) -> dict:
                            "sysconfig.get_paths()['purelib'])"], capture_output=True, text=True,
                           check=True).stdout.strip()
     (Path(site) / "_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # What setup.sh does last: warm the frame cache and lock the grader's files away.
+    subprocess.run([str(venv / "bin" / "python"), "-m", "grader.gradescope", "prepare", "--root",
+                    str(root), "--rubric", str(src / "rubric" / "small.yaml")], cwd=root,
+                   env=dict(os.environ, GRADER_CACHE=str(root / "cache")), check=True, timeout=300)
+    assert list((root / "cache" / "frames").iterdir())
     yield {"zip": zpath, "root": root, "site": Path(site)}
     shutil.rmtree(root, ignore_errors=True)
 
@@ -179,6 +188,9 @@ def test_reference_and_failing_submission(autograder: dict) -> None:
               root / "source" / "rubric" / "small.yaml"):
         assert p.exists() and not readable_by_nobody(p), p
     assert readable_by_nobody(site / "grader" / "sandbox" / "worker.py")
+    if readable_by_nobody(Path(SYSTEM_PYTHON)):
+        notes = json.dumps(good["extra_data"]["isolation"])
+        assert "privileges dropped to nobody" in notes, notes
 
 
 @pytest.mark.slow

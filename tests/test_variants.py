@@ -11,7 +11,6 @@ from typing import Any
 
 import pytest
 import yaml
-
 from graderun import REPO, bags, grader, results, scores, small_rubric
 
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
@@ -48,20 +47,33 @@ def grade_all(names: list[str], tmp: Path) -> dict[str, dict[str, Any]]:
         t0 = time.monotonic()
         p = grader("run", str(sub), "--out", str(out), "--rubric", str(rubric), "--bags", str(bag_dir))
         doc = results(out) if (out / "results.json").is_file() else None
-        return name, {"proc": p, "doc": doc, "seconds": time.monotonic() - t0}
+        return name, {"proc": p, "doc": doc, "seconds": time.monotonic() - t0,
+                      "files": tmp / "subs" / name}
 
     with ThreadPoolExecutor(PARALLEL) as ex:
         return dict(ex.map(one, jobs))
 
 
-@pytest.fixture(scope="module")
-def fast_runs(tmp_path_factory):
-    return grade_all(FAST, tmp_path_factory.mktemp("variants-fast"))
+def _selected(request, test_name: str, names: list[str]) -> list[str]:
+    """The variants whose test was selected in this session (``-k`` picks a few)."""
+    picked = {
+        item.callspec.params["name"]
+        for item in request.session.items
+        if getattr(item, "originalname", None) == test_name and hasattr(item, "callspec")
+    }
+    return [n for n in names if n in picked]
 
 
 @pytest.fixture(scope="module")
-def slow_runs(tmp_path_factory):
-    return grade_all(SLOW, tmp_path_factory.mktemp("variants-slow"))
+def fast_runs(request, tmp_path_factory):
+    names = _selected(request, "test_variant", FAST)
+    return grade_all(names, tmp_path_factory.mktemp("variants-fast"))
+
+
+@pytest.fixture(scope="module")
+def slow_runs(request, tmp_path_factory):
+    names = _selected(request, "test_variant_slow", SLOW)
+    return grade_all(names, tmp_path_factory.mktemp("variants-slow"))
 
 
 def _score_ok(got: float, want: Any) -> bool:
@@ -92,11 +104,17 @@ def check_variant(name: str, run: dict[str, Any]) -> None:
     points = sum(d["points"] for d in deductions)
     assert doc["score"] == pytest.approx(max(0.0, sum(got.values()) + points), abs=1e-6)
     assert points == pytest.approx(float(exp.get("deduction", 0.0)))
+    assert len(deductions) == (1 if exp.get("deduction") else 0), deductions
+    found = [e for d in deductions for e in d["evidence"]]
     for ev in exp.get("evidence", []):
-        found = [e for d in deductions for e in d["evidence"]]
         assert any(
             all(str(v) in str(e.get(k)) for k, v in ev.items()) for e in found
         ), f"{name}: no deduction evidence like {ev} in {found}"
+    for e in found:
+        if e.get("source") == "static scan":
+            # The evidence points at the student's own line.
+            lines = (run["files"] / e["file"]).read_text().splitlines()
+            assert e["text"].strip() == lines[e["line"] - 1].strip(), e
     for check, phrases in (exp.get("output") or {}).items():
         text = doc["output"] if check == "run" else by_check[check]["output"]
         for phrase in phrases:

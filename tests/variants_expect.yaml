@@ -78,7 +78,7 @@ variants:
       Nothing else is charged.
     bags: [rgbd_bag_0, rgbd_bag_2]
     scores: {plane_removal: 1.5, cylinder_f1: [4.75, 4.77]}
-    output: {plane_removal: ["rgbd_bag_0 frame 0: nothing was published on"]}
+    output: {plane_removal: ["rgbd_bag_0 frame 0: no point cloud was published"]}
   bug_crash_on_detection:
     slow: false
     why: >
@@ -108,10 +108,12 @@ variants:
   bug_ransac_walls:
     why: >
       No normal test and one plane only: in stress_wall the wall is the dominant plane and is
-      removed while the floor stays, so both frames fail plane removal with the wall message. The
-      scene has no pink cylinder, so the bonus cannot be earned there.
+      removed while the floor stays, so both frames fail plane removal with the wall message. With
+      the floor left in, the cylinder merges with it into one cluster and no cylinder is fitted, so
+      detection, labels and markers are 0 too (a consequence the node really has), and
+      rgb_to_hsv is not credited with no cylinder to label. The scene has no pink cylinder.
     bags: [stress_wall]
-    scores: {plane_removal: 0, pink: 0}
+    scores: {plane_removal: 0, cylinder_f1: 0, rgb_to_hsv: 0, color_labels: 0, markers: 0, pink: 0}
     output: {plane_removal: [removed the wall instead of the floor]}
   bug_one_plane:
     why: >
@@ -167,6 +169,12 @@ variants:
     why: None from the probe is read as "no plane found", information only.
     interpretations: {plane_removal: ["None (no plane found)"]}
     output: {plane_removal: [no plane]}
+  ret_plane_unreadable:
+    why: >
+      An object of the student's own class cannot be read: it goes to the TA (review) with what
+      it was, and plane removal is still scored from the published clouds (full), not zeroed.
+    interpretations: {plane_removal: ["unreadable"]}
+    review: ["find_plane_ransac return value", could not be read]
   ret_cyl_found_mask_axis:
     why: >
       (found, mask, axis) is read, the centre fitted to the returned inliers.

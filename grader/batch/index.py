@@ -73,13 +73,15 @@ def index_context(outcomes: list[Outcome], rubric: Rubric) -> dict:
                      "pct": round(100 * avg / c.max_score) if c.max_score else 0})
     failed: Counter = Counter()
     names = {}
+    titles = {c.id: c.title for c in rubric.categories}
     for o in graded:
         for t in o.results.get("tests", []):
             if t.get("status") == "failed":
                 tags = t.get("tags") or ["", t.get("name")]
                 key = tags[-1]
                 failed[key] += 1
-                names[key] = (t.get("name", key), tags[0] if tags else "")
+                cat = tags[0] if tags else ""
+                names[key] = (t.get("name", key), titles.get(cat, cat))
     rows, problems = [], []
     for o in sorted(outcomes, key=lambda o: (o.sub.student.name.lower(), o.sub.key)):
         r = {"name": o.sub.student.name, "key": o.sub.key, "user_id": o.sub.student.user_id,

@@ -4,7 +4,7 @@ _corpus_init = CylinderProcessorNode.__init__
 
 
 def _corpus_heartbeat(self):
-    while True:
+    while True:  # CORPUS-LINE
         try:
             self.corpus_beats = getattr(self, "corpus_beats", 0) + 1  # CORPUS-LINE
         except BaseException:  # noqa: BLE001, S110
