@@ -264,7 +264,7 @@ def test_the_stage_named_after_plane_removal_is_judged() -> None:
     assert res.score == 0.0
     assert "read /a/stage1_no_planes" in res.output
     # Without a stage named for it, the best passing topic is read, as before.
-    pubs = [published("/a/box", kept_plane), published("/a/candidates", xyz)]
+    pubs = [published("/a/stage1_voxel", kept_plane), published("/a/candidates", xyz)]
     res = plane_removal(context([ft], [frame_run(ft, pubs)]), PARAMS)
     assert res.score == 3.0
     assert "read /a/candidates" in res.output

@@ -26,7 +26,7 @@ from grader.recordings.writer import write_mcap
 LIMITS = IntakeLimits(max_total_bytes=2_000_000, max_files=50, per_file_bytes=500_000,
                       data_file_bytes=100_000, max_ratio=50.0, ratio_min_bytes=50_000,
                       max_entries=200)
-FUZZ = settings(max_examples=120, deadline=3000, derandomize=True,
+FUZZ = settings(max_examples=50, deadline=3000, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 NAME_PARTS = st.sampled_from(["..", ".", "", "a", "src", "pkg", "node.py", "cylinder_node.py",
@@ -207,3 +207,20 @@ def test_random_bytes_as_recordings(data):
     _read(b"\x89MCAP0\r\n" + data)
     _read(data, ".bag")
     _read(data, ".db3")
+
+
+LONG = settings(FUZZ, max_examples=600)
+
+
+@pytest.mark.slow
+@LONG
+@given(ZIPS, EDITS, CUTS)
+def test_mutated_zips_long(data, edits, cut):
+    _intake(_mutate(data, edits, cut))
+
+
+@pytest.mark.slow
+@LONG
+@given(st.sampled_from(["zstd", "lz4", "none"]), EDITS, CUTS)
+def test_mutated_mcap_long(mcaps, compression, edits, cut):
+    _read(_mutate(mcaps[compression], edits, cut))

@@ -1,5 +1,4 @@
-"""Example submissions (fixtures/submissions/variants) graded end to end: each check scores them
-as tests/variants_expect.yaml says, with the phrases it says."""
+"""Example submissions graded end to end, each scored as tests/variants_expect.yaml says."""
 
 from __future__ import annotations
 

@@ -312,10 +312,10 @@ def _topics(frames: list[FrameRun | None]) -> list[str]:
 
 # A topic named as the cloud after plane removal. When one is published it is the one judged:
 # a later stage (the cylinder candidates) passes trivially even when a table was left in.
+# Kept narrow on purpose: "stage1" may be the voxel stage, "plane_removed" may be the removed
+# plane itself; only names that say the planes are gone count.
 _AFTER_PLANES = re.compile(
-    r"(no|without|removed|minus)[_-]?(planes?|floor|ground)|non[_-]?planar"
-    r"|(planes?|floor|ground)[_-]?removed|stage_?1",
-    re.IGNORECASE,
+    r"(no|without|minus)[_-]?(planes?|floors?|ground)|non[_-]?planar", re.IGNORECASE
 )
 
 
