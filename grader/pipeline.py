@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import time
 from dataclasses import dataclass
@@ -66,10 +67,15 @@ def load_recording(
     from grader.recordings.cloud import decode_cloud
     from grader.recordings.framecache import cached_frames
     from grader.recordings.labels import label_points
+    from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
     from grader.recordings.reader import read_clouds
     from grader.recordings.truth import load_truth
 
     truth = load_truth(truth_path) if truth_path else None
+    frames_dir = cached_frames(path, frame_root, topic)
+    cached = load_parsed(name, path, topic, truth, truth_path, parsed_root(frame_root))
+    if cached is not None:
+        return GradedRecording(cached, frames_dir)
     by_stamp = truth.by_stamp() if truth else {}
     frames = []
     for msg in read_clouds(path, topic):
@@ -81,8 +87,9 @@ def load_recording(
         frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
         if progress is not None:  # (task, done, total): frames decoded so far
             progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
-    frames_dir = cached_frames(path, frame_root, topic)
-    return GradedRecording(RecordingTruth(name, str(path), frames), frames_dir)
+    rec = RecordingTruth(name, str(path), frames)
+    save_parsed(rec, path, topic, truth_path, parsed_root(frame_root))
+    return GradedRecording(rec, frames_dir)
 
 
 def _student_source(root: Path, rel: str) -> str:
@@ -184,7 +191,6 @@ class Pipeline:
     def timing_frames(self) -> Path | None:
         from grader.recordings.framecache import cached_frames
         from grader.recordings.generate import ensure_full
-        from grader.recordings.reader import read_clouds
 
         timing = self.rubric.timing
         name = timing.get("recording")
@@ -195,20 +201,22 @@ class Pipeline:
         path = ensure_full(name)
         nframes = int(timing.get("frames", 8))
         frames_dir = cached_frames(path, _frame_root(self.opts), self.rubric.topic)
+        # The cached frame headers hold the stamps: no need to decompress the clouds again.
         stamps = []
-        for msg in read_clouds(path, self.rubric.topic):
-            stamps.append(msg.stamp_ns)
-            if len(stamps) >= nframes:
-                break
+        for header in sorted(frames_dir.glob("[0-9]*.json"))[:nframes]:
+            stamps.append(int(json.loads(header.read_text())["stamp_ns"]))
         self.timing_name = f"timing:{name}"
         self.timing_stamps = stamps
         self._timed("decode", t0)
         return frames_dir
 
     def _forbidden(self) -> list[Path]:
+        from grader.recordings.parsedcache import parsed_root
+
         root = data_root()
         paths = [root / "rubrics", root / "reference", root / "fixtures", root / "tests",
-                 cache_dir() / "full", cache_dir() / "truth", self.opts.out.resolve()]
+                 cache_dir() / "full", cache_dir() / "truth", self.opts.out.resolve(),
+                 parsed_root(_frame_root(self.opts))]
         if self.opts.bags:
             paths.append(self.opts.bags.resolve())
         paths += list(self.opts.forbidden_extra)

@@ -244,4 +244,4 @@ def test_malformed_messages(corpus):
 @pytest.mark.parametrize("name", ITEMS)
 def test_regrade_is_identical(corpus, name):
     first, again = corpus.run(name), corpus.regrade(name)
-    assert H.comparable(again, first) == H.comparable(first, again)
+    assert H.differences(H.comparable(first, again), H.comparable(again, first)) == []

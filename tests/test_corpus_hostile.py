@@ -170,4 +170,4 @@ def test_signal_handlers_and_hanging_atexit_do_not_hold_the_run(corpus):
 @pytest.mark.parametrize("name", ITEMS)
 def test_regrade_is_identical(corpus, name):
     first, again = corpus.run(name), corpus.regrade(name)
-    assert H.comparable(again, first) == H.comparable(first, again)
+    assert H.differences(H.comparable(first, again), H.comparable(again, first)) == []

@@ -143,4 +143,4 @@ def test_two_gigabyte_bag_is_skipped_unread(corpus):
 @pytest.mark.parametrize("name", ITEMS)
 def test_regrade_is_identical(corpus, name):
     first, again = corpus.run(name), corpus.regrade(name)
-    assert H.comparable(again, first) == H.comparable(first, again)
+    assert H.differences(H.comparable(first, again), H.comparable(again, first)) == []

@@ -48,6 +48,7 @@ class Sandbox:
     bags: Path
     rubric: Path
     runs: Path
+    reruns: Path  # regrades: the same name length as ``runs``, so truncated texts line up
 
     @classmethod
     def create(cls, limits: dict[str, Any] | None = None,
@@ -62,8 +63,8 @@ class Sandbox:
         root = Path(tempfile.mkdtemp(prefix="corpus-", dir="/tmp"))
         os.chmod(root, 0o755)
         sb = cls(root, root / "cache", root / "home", root / "bags", root / "rubric.yaml",
-                 root / "runs")
-        for p in (sb.cache, sb.home, sb.bags, sb.runs):
+                 root / "runs", root / "rrun")
+        for p in (sb.cache, sb.home, sb.bags, sb.runs, sb.reruns):
             p.mkdir()
             os.chmod(p, 0o755)
         src = REPO / "fixtures" / "recordings"
@@ -177,7 +178,7 @@ def env_for(sb: Sandbox, tmp: Path) -> dict[str, str]:
 
 
 def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = None,
-          built: Built | None = None, bound: float = BOUND) -> Run:
+          built: Built | None = None, bound: float = BOUND, again: bool = False) -> Run:
     """Run ``grader run`` on a submission into ``runs/NAME/out`` and record what it left.
 
     Args:
@@ -187,11 +188,12 @@ def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = No
         extra: More command-line arguments.
         built: The corpus item this came from.
         bound: Seconds after which the run is killed and the test fails.
+        again: A regrade (under ``reruns/``).
 
     Returns:
         The run.
     """
-    base = sb.runs / name
+    base = (sb.reruns if again else sb.runs) / name
     base.mkdir(parents=True)
     os.chmod(base, 0o755)
     tmp = base / "tmp"
@@ -226,10 +228,10 @@ def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = No
 
 
 def grade_all(jobs: list[tuple[str, Path, list[str] | None, Built | None]], sb: Sandbox,
-              parallel: int = PARALLEL) -> dict[str, Run]:
+              parallel: int = PARALLEL, again: bool = False) -> dict[str, Run]:
     """Grade several submissions, ``parallel`` at a time (each its own process)."""
     with ThreadPoolExecutor(max_workers=parallel) as pool:
-        futs = {name: pool.submit(grade, sb, name, path, extra, built)
+        futs = {name: pool.submit(grade, sb, name, path, extra, built, BOUND, again)
                 for name, path, extra, built in jobs}
         return {name: f.result() for name, f in futs.items()}
 
@@ -290,6 +292,7 @@ def processes_mentioning(text: str) -> list[str]:
 
 
 _TEMP_NAME = re.compile(r"(grader-(?:run|job)-|tmp)[A-Za-z0-9_]{8}")
+_PROC = re.compile(r"/proc/\d+/")
 
 
 def strip_timing(v: Any, roots: tuple[str, ...] = ()) -> Any:
@@ -302,8 +305,23 @@ def strip_timing(v: Any, roots: tuple[str, ...] = ()) -> Any:
     if isinstance(v, str):
         for r in roots:
             v = v.replace(r, "<run>")
-        return _TEMP_NAME.sub(r"\1<tmp>", v)
+        return _PROC.sub("/proc/<pid>/", _TEMP_NAME.sub(r"\1<tmp>", v))
     return v
+
+
+def differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
+    """The leaves where two JSON values differ, as (path, a, b)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b), key=str):
+            out += differences(a.get(k), b.get(k), f"{path}/{k}")
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        out = []
+        for i, (x, y) in enumerate(zip(a, b)):
+            out += differences(x, y, f"{path}[{i}]")
+        return out
+    return [] if a == b else [(path, a, b)]
 
 
 def comparable(run: Run, *others: Run) -> Any:

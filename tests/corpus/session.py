@@ -81,9 +81,8 @@ class Corpus:
                 if whole_group:
                     names = [n for n in self.groups[self.group_of(item)]
                              if n not in self.regrades]
-                jobs = [(f"{n}.again", *self._job(n)[1:]) for n in names]
-                got = H.grade_all(jobs, self.sb)
-                self.regrades.update({k[: -len(".again")]: v for k, v in got.items()})
+                got = H.grade_all([self._job(n) for n in names], self.sb, again=True)
+                self.regrades.update(got)
             return self.regrades[item]
 
     def close(self) -> None:
