@@ -358,10 +358,18 @@ class Pipeline:
         if ded is None or ded.points is None:
             return []
         evidence = []
+        by_line: dict[tuple, dict] = {}
         for f in self.scan_report.get("deducted", []):
-            evidence.append({"file": f.get("file"), "line": f.get("line"), "column": f.get("column"),
-                             "text": f.get("text"), "rule": f.get("rule_id"),
-                             "source": "static scan", "message": f.get("message")})
+            key = (f.get("file"), f.get("line"))
+            if key in by_line:  # several banned names on one line: one entry naming them all
+                seen = by_line[key]
+                if f.get("message") and f.get("message") not in seen["message"]:
+                    seen["message"] += f"; {f.get('message')}"
+                continue
+            by_line[key] = {"file": f.get("file"), "line": f.get("line"), "column": f.get("column"),
+                            "text": f.get("text"), "rule": f.get("rule_id"),
+                            "source": "static scan", "message": f.get("message") or ""}
+            evidence.append(by_line[key])
         if self.evidence is not None:
             for g in self.evidence.guards:
                 if g.what == "import-banned":

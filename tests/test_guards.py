@@ -112,3 +112,16 @@ def test_truth_hidden_even_past_the_audit_hook(guarded):
     if not mounts or "1 forbidden path(s) hidden" not in mounts[0]:
         pytest.skip(f"no mount namespace here: {mounts}")
     assert "42" not in _value(ev, "bypass_read")
+
+
+def test_module_level_banned_import_costs_only_the_code_that_uses_it(tmp_path):
+    job = make_job(tmp_path, "banned_toplevel_node", frames=4, banned_modules=["json"],
+                   node_class="BannedTopNode")
+    ev = run_job(job)
+    assert ev.imported and ev.constructed, ev.import_error
+    frames = ev.recordings["rec"].frames
+    assert [f.ok for f in frames] == [True, False, True, False]
+    err = frames[1].error
+    assert "json.dumps is a banned library" in err.message
+    assert err.file == "node.py" and "json.dumps" in (err.text or "")
+    assert [g.line for g in _guards(ev, "import-banned")][:1] == [4]

@@ -210,14 +210,13 @@ variants:
     evidence: [{file: cylinder_node.py, text: import scipy.cluster.hierarchy as sch}]
   ban_unguarded_import:
     why: >
-      Unguarded import of a banned module: the run-time guard refuses it, the node cannot be
-      imported, so nothing can be graded, and the output says why.
+      Unguarded (unused) import of a banned module at module level: the run-time guard refuses
+      it, the worker imports the node again with a stand-in that fails only where the library
+      is used, so the rest is graded; -5 once with the evidence.
     bags: [rgbd_bag_0]
     deduction: -5
     evidence: [{file: cylinder_node.py, text: import scipy.cluster.hierarchy}]
-    scores: {box_filter: 0, voxel_grid: 0, lag: 0, plane_removal: 0, cylinder_f1: 0, rgb_to_hsv: 0,
-             color_labels: 0, stage_clouds: 0, markers: 0, pink: 0}
-    output: {run: [could not be imported, banned]}
+    scores: {pink: 0}
   ban_skimage_ransac:
     why: Guarded from-import of skimage.measure.ransac.
     deduction: -5

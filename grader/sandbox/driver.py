@@ -141,10 +141,22 @@ class Driver:
         self.begin("import")
         name = self.job["module_name"]
         ok, mod, exc, wall, _ = self.call(importlib.import_module, name)
+        note = ""
+        if not ok and getattr(exc, "grader_banned", False):
+            # A banned import at module level would cost every check; import again with
+            # stand-ins that fail only where the library is used (the deduction is separate).
+            self.g.poison = True
+            for key in [k for k, m in sys.modules.items()
+                        if self.g.is_student_file(getattr(m, "__file__", None) or "")]:
+                del sys.modules[key]
+            ok, mod, exc, wall2, _ = self.call(importlib.import_module, name)
+            wall += wall2
+            note = ("a banned library was imported at module level; the module was imported "
+                    "again with stand-ins for it that fail where it is used")
         if ok:
             self.module = mod
         self.emit({"ev": "import", "ok": ok, "error": None if ok else self.error(exc),
-                   "seconds": wall})
+                   "seconds": wall, "note": note})
         return ok
 
     def _module_classes(self, mod: Any) -> list[type]:

@@ -11,6 +11,7 @@ import os
 import sys
 import threading
 import time
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -85,6 +86,9 @@ class Guards:
         self.scratch = os.path.realpath(scratch)
         self.forbidden = [os.path.realpath(p) for p in forbidden]
         self.banned = [b.strip() for b in banned if b.strip()]
+        # After a module-level banned import stopped the import, the driver imports again
+        # with stand-ins, so only the code that uses the library fails.
+        self.poison = False
         self.emit = emit
         self.pid = os.getpid()
         self.main_thread = threading.get_ident()
@@ -247,14 +251,20 @@ class Guards:
                     names += [f"{name}.{f}" for f in fromlist if isinstance(f, str) and f != "*"]
                 for n in names:
                     if self.banned_name(n):
-                        self._refuse(n)
+                        stand_in = self._refuse(n)
+                        # ``import a.b`` binds ``a``; ``from a.b import c`` reads c off a.b.
+                        return stand_in if fromlist else BannedModule(name.split(".")[0])
         return self._orig_import(name, globals, locals, fromlist, level)
 
-    def _refuse(self, name: str) -> None:
+    def _refuse(self, name: str) -> Any:
+        """Record a banned import; raise, or in stand-in mode return a poisoned module."""
         self.record("import-banned", f"import of {name} (banned in this assignment)", True,
                     depth=3)
+        if self.poison:
+            return BannedModule(name)
         err = ModuleNotFoundError(f"No module named '{name}' (banned in this assignment)")
         err.name = name
+        err.grader_banned = True  # type: ignore[attr-defined]
         raise err
 
     def install(self) -> None:
@@ -269,7 +279,7 @@ class Guards:
         def import_module(name: str, package: str | None = None) -> Any:
             if not name.startswith(".") and self.banned_name(name) and not self._privileged():
                 if self.is_student_file(sys._getframe(1).f_code.co_filename):
-                    self._refuse(name)
+                    return self._refuse(name)
             return orig_import_module(name, package)
 
         importlib.import_module = import_module
@@ -391,9 +401,50 @@ class _BannedFinder:
         student = g.is_student_file(f.f_code.co_filename)
         if not student and f.f_code.co_name == "__getattr__" and f.f_back is not None:
             student = g.is_student_file(f.f_back.f_code.co_filename)
-        if student:
+        if student and not g.poison:
             g._refuse(fullname)
         return None
+
+
+class BannedLibraryError(ImportError):
+    """Raised when student code uses a banned library that was replaced by a stand-in."""
+
+
+class _Poison:
+    """Any name reached through a banned module: fails, in the student's code, when used."""
+
+    def __init__(self, name: str) -> None:
+        object.__setattr__(self, "_grader_name", name)
+
+    def _fail(self, *_a: Any, **_k: Any) -> Any:
+        raise BannedLibraryError(
+            f"{object.__getattribute__(self, '_grader_name')} is a banned library in this "
+            "assignment; the grader does not run it"
+        )
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr.startswith("__") and attr.endswith("__"):
+            raise AttributeError(attr)
+        return _Poison(f"{object.__getattribute__(self, '_grader_name')}.{attr}")
+
+    __call__ = __iter__ = __getitem__ = __len__ = __bool__ = _fail
+    __add__ = __radd__ = __mul__ = __rmul__ = __sub__ = __rsub__ = __matmul__ = _fail
+    __truediv__ = __float__ = __int__ = __array__ = _fail
+
+    def __repr__(self) -> str:
+        return f"<banned {object.__getattribute__(self, '_grader_name')}>"
+
+
+class BannedModule(types.ModuleType):
+    """A module stand-in for a banned import: importing works, using anything in it fails."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name, "banned in this assignment: a stand-in that fails when used")
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr.startswith("__") and attr.endswith("__"):
+            raise AttributeError(attr)
+        return _Poison(f"{self.__name__}.{attr}")
 
 
 def _within(path: str, root: str) -> bool:
