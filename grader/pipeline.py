@@ -361,14 +361,16 @@ class Pipeline:
         by_line: dict[tuple, dict] = {}
         for f in self.scan_report.get("deducted", []):
             key = (f.get("file"), f.get("line"))
+            name = f.get("module")
             if key in by_line:  # several banned names on one line: one entry naming them all
                 seen = by_line[key]
-                if f.get("message") and f.get("message") not in seen["message"]:
-                    seen["message"] += f"; {f.get('message')}"
+                if name and name not in seen["names"]:
+                    seen["names"].append(name)
                 continue
             by_line[key] = {"file": f.get("file"), "line": f.get("line"), "column": f.get("column"),
                             "text": f.get("text"), "rule": f.get("rule_id"),
-                            "source": "static scan", "message": f.get("message") or ""}
+                            "source": "static scan", "message": f.get("message") or "",
+                            "names": [name] if name else []}
             evidence.append(by_line[key])
         if self.evidence is not None:
             for g in self.evidence.guards:
