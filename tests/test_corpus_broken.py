@@ -200,15 +200,16 @@ TIMING = {"recording": "stress_wall", "frames": 2, "rate": 0.5, "queue_depth": 1
 
 @pytest.fixture(scope="module")
 def timed():
-    c = Corpus("broken", {"timed": ["reference", "sleep_wall"]}, timing=TIMING)
+    c = Corpus("broken", {"timed": ["reference", "sleep_wall_long"]}, timing=TIMING,
+               limits={**H.LIMITS, "callback_seconds": 10})
     yield c
     c.close()
 
 
 @pytest.mark.slow
 def test_sleeping_is_charged_by_the_lag_check_only(timed):
-    """With the timing run on, the sleep costs the lag point, and nothing else."""
-    run, ref = timed.run("sleep_wall"), timed.run("reference")
+    """With the timing run on, a 4 s sleep per cloud costs lag points, and nothing else."""
+    run, ref = timed.run("sleep_wall_long"), timed.run("reference")
     H.assert_contained(run)
     assert run.score("lag") < ref.score("lag"), run.tests["lag"]["output"]
     assert H.same_scores(run, ref) == {}  # every other check as the reference's

@@ -647,6 +647,49 @@ def _file_kind(path: Path) -> str:
     return kind
 
 
+# Low-level failures a damaged file can raise from the decompressors, struct and sqlite: each
+# becomes a RecordingError naming the file, so a bad recording is a clear error, not a crash.
+_DAMAGE: tuple[type[BaseException], ...] = (
+    struct.error, ValueError, IndexError, KeyError, OverflowError, EOFError, UnicodeDecodeError,
+    RuntimeError, sqlite3.Error, OSError, TypeError, MemoryError,
+)
+try:
+    from zstandard import ZstdError
+
+    _DAMAGE += (ZstdError,)
+except ImportError:  # pragma: no cover - zstandard is a dependency
+    pass
+
+
+def _damaged(path: Path, exc: BaseException) -> RecordingError:
+    return RecordingError(f"{path}: damaged or unreadable recording: {type(exc).__name__}: {exc}")
+
+
+def _guarded(fn):  # noqa: ANN001, ANN202 - a plain decorator
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(path: Path | str, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        try:
+            return fn(path, *args, **kwargs)
+        except RecordingError:
+            raise
+        except _DAMAGE as exc:
+            raise _damaged(Path(path), exc) from exc
+
+    return wrapper
+
+
+def _guarded_iter(path: Path, it: Iterator[CloudMessage]) -> Iterator[CloudMessage]:
+    try:
+        yield from it
+    except RecordingError:
+        raise
+    except _DAMAGE as exc:
+        raise _damaged(path, exc) from exc
+
+
+@_guarded
 def list_topics(path: Path | str) -> dict[str, str]:
     """Return the topics of a recording and their message types.
 
@@ -706,8 +749,8 @@ def read_clouds(path: Path | str, topic: str = DEFAULT_TOPIC) -> Iterator[CloudM
             are), a topic of another type, or a malformed message (named by its index).
     """
     path = Path(path)
-    _check_topic(path, topic)
-    return _read(path, topic)
+    _guarded(_check_topic)(path, topic)
+    return _guarded_iter(path, _read(path, topic))
 
 
 def _read(path: Path, topic: str) -> Iterator[CloudMessage]:
@@ -731,6 +774,7 @@ def _read(path: Path, topic: str) -> Iterator[CloudMessage]:
                 first = msg.index + 1
 
 
+@_guarded
 def count_clouds(path: Path | str, topic: str = DEFAULT_TOPIC) -> int:
     """Count the messages on a topic, from the recording's index where it has one.
 

@@ -23,11 +23,12 @@ class Corpus:
 
     def __init__(self, kind: str, groups: dict[str, list[str]],
                  makers: dict[str, Maker] | None = None,
-                 timing: dict[str, object] | None = None) -> None:
+                 timing: dict[str, object] | None = None,
+                 limits: dict[str, object] | None = None) -> None:
         self.kind = kind
         self.groups = groups
         self.makers = makers or {}
-        self.sb = H.Sandbox.create(timing=timing)
+        self.sb = H.Sandbox.create(limits=limits, timing=timing)
         self.marks: dict[str, str] = {}
         self.runs: dict[str, H.Run] = {}
         self.regrades: dict[str, H.Run] = {}
