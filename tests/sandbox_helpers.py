@@ -12,6 +12,7 @@ from grader.recordings.cloud import encode_cloud
 from grader.sandbox.protocol import FrameTask, Limits, SandboxJob
 
 CASES = Path(__file__).parent / "sandbox_cases"
+SKELETON = Path(__file__).resolve().parents[1] / "fixtures" / "submissions" / "skeleton" / "cylinder_node.py"
 
 
 def write_frames(
@@ -57,7 +58,8 @@ def make_job(
     """A job running ``tests/sandbox_cases/<case>.py`` as module ``node`` on ``frames`` frames."""
     ws = tmp / "ws"
     ws.mkdir(parents=True, exist_ok=True)
-    text = (CASES / f"{case}.py").read_text()
+    src = SKELETON if case == "skeleton_node" else CASES / f"{case}.py"
+    text = src.read_text()
     for old, new in (replace or {}).items():
         text = text.replace(old, new)
     (ws / "node.py").write_text(text)

@@ -20,7 +20,7 @@ from grader.recordings.cloud import encode_cloud
 
 ROOT = Path(__file__).resolve().parents[1]
 ROS = ROOT / "grader" / "sandbox" / "ros"
-DATA = Path(__file__).parent / "data_ros"
+DATA = ROOT / "fixtures" / "submissions" / "skeleton"  # the skeleton, as a student gets it
 
 PRELUDE = f"""
 import sys
@@ -275,7 +275,7 @@ def test_skeleton_node_runs_and_publishes_deleteall(tmp_path: Path, adopt: str) 
     out = run(
         DRIVE_SKELETON.format(meta=meta, npy=str(folder / "cloud.npy"))
         + f"""
-    import skeleton_node as sk
+    import cylinder_node as sk
     rclpy.init()
     node = sk.CylinderProcessorNode()
     assert H.nodes == [node]

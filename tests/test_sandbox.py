@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sandbox_helpers import CASES, make_job
+from sandbox_helpers import CASES, SKELETON, make_job
 
 from grader.evidence import ObjectValue, ProbeSpec
 from grader.sandbox import SandboxError
@@ -282,7 +282,8 @@ def test_whole_run_limit(tmp_path):
     assert rec.frames[-1].error.kind == "timeout"  # the frame running when time ran out
 
 
-SEED = Path("/work/shared/seeds/002_06c79a583d7ad99b.txt")
+# shared/ lies beside the checkout (as in CI); the test is skipped where it does not.
+SEED = Path(__file__).resolve().parents[2] / "shared" / "seeds" / "002_06c79a583d7ad99b.txt"
 
 
 @pytest.mark.skipif(not SEED.exists(), reason="the assignment text is not on this machine")
@@ -291,9 +292,8 @@ def test_skeleton_case_is_the_assignment_code():
     start = src.index("import argparse")
     end = src.index("main()", src.index('if __name__ == "__main__":')) + len("main()")
     seed = [line.strip() for line in src[start:end].splitlines() if line.strip()]
-    case = (CASES / "skeleton_node.py").read_text().splitlines()
-    assert case[:2] == ["# fmt: off", "# ruff: noqa"]  # keeps formatters off the student's text
-    assert [line.strip() for line in case[2:] if line.strip()] == seed
+    case = SKELETON.read_text().splitlines()
+    assert [line.strip() for line in case if line.strip()] == seed
 
 
 def test_functional_main_node(tmp_path):

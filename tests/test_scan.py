@@ -85,7 +85,8 @@ def test_allowed_forms_produce_nothing():
 
 
 def test_skeleton_copy_is_clean():
-    report = scan_paths(CASES, [CASES / "skeleton.py"], RULES)
+    skeleton = REPO / "fixtures" / "submissions" / "skeleton" / "cylinder_node.py"
+    report = scan_paths(skeleton.parent, [skeleton], RULES)
     assert report.files_scanned == 1
     assert report.findings == [] and report.syntax_errors == []
 

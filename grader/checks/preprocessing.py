@@ -141,8 +141,8 @@ def check_box_filter(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     return res
 
 
-def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
-    per_topic: dict[str, dict[str, Any]] = {}
+def _frames_with_inputs(ctx: CheckContext):
+    """Each frame the node ran on, with the finite input points the grader decoded for it."""
     for name, truth in ctx.truths.items():
         rec = ctx.run.recordings.get(name)
         if rec is None:
@@ -150,34 +150,43 @@ def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
         inputs = {f.index: f for f in truth.frames}
         for fr in rec.frames:
             src = inputs.get(fr.index)
-            if src is None:
+            if src is not None:
+                yield fr, finite_points(src.cloud.xyz)
+
+
+def _latest_clouds(fr):
+    """Per topic, the last decodable cloud the node published on that frame."""
+    for topic in sorted({c.topic for c in fr.clouds}):
+        pc = latest_cloud(fr, topic)
+        if pc is not None and pc.cloud is not None:
+            yield topic, pc
+
+
+def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
+    per_topic: dict[str, dict[str, Any]] = {}
+    for fr, pts in _frames_with_inputs(ctx):
+        keys = None
+        for topic, pc in _latest_clouds(fr):
+            q = finite_points(pc.cloud.xyz)
+            if len(q) == 0:
                 continue
-            pts = finite_points(src.cloud.xyz)
-            keys = None
-            for topic in {c.topic for c in fr.clouds}:
-                pc = latest_cloud(fr, topic)
-                if pc is None or pc.cloud is None:
-                    continue
-                q = finite_points(pc.cloud.xyz)
-                if len(q) == 0:
-                    continue
-                if keys is None:
-                    keys = row_keys(pts)
-                is_input = np.isin(row_keys(q), keys)
-                stats = per_topic.setdefault(topic, {"frames": 0, "exact": 0, "selection": 0})
-                stats["frames"] += 1
-                if is_input.mean() < 0.999:
-                    continue  # not a selection of input points (e.g. voxel averages)
-                stats["selection"] += 1
-                expect = in_box(pts, lo, hi)
-                ok, _ = _selection_match(q, pts, expect)
-                if not ok:
-                    # A tolerance of one point in a thousand absorbs points exactly on a face.
-                    inside = int(np.isin(row_keys(pts[expect]), row_keys(q)).sum())
-                    ok = abs(len(q) - int(expect.sum())) <= max(
-                        1, 0.001 * len(q)
-                    ) and inside >= 0.999 * int(expect.sum())
-                stats["exact"] += int(ok)
+            if keys is None:
+                keys = row_keys(pts)
+            is_input = np.isin(row_keys(q), keys)
+            stats = per_topic.setdefault(topic, {"frames": 0, "exact": 0, "selection": 0})
+            stats["frames"] += 1
+            if is_input.mean() < 0.999:
+                continue  # not a selection of input points (e.g. voxel averages)
+            stats["selection"] += 1
+            expect = in_box(pts, lo, hi)
+            ok, _ = _selection_match(q, pts, expect)
+            if not ok:
+                # A tolerance of one point in a thousand absorbs points exactly on a face.
+                inside = int(np.isin(row_keys(pts[expect]), row_keys(q)).sum())
+                ok = abs(len(q) - int(expect.sum())) <= max(
+                    1, 0.001 * len(q)
+                ) and inside >= 0.999 * int(expect.sum())
+            stats["exact"] += int(ok)
     lines = []
     passed = False
     for topic, st in sorted(per_topic.items()):
@@ -294,35 +303,23 @@ def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
     """Compare each published cloud with the voxels of the box stage it came from."""
     lo, hi, _ = _box_from_config(ctx)
     out: dict[str, dict[str, Any]] = {}
-    for name, truth in ctx.truths.items():
-        rec = ctx.run.recordings.get(name)
-        if rec is None:
+    for fr, pts in _frames_with_inputs(ctx):
+        boxed = pts[in_box(pts, lo, hi)].astype(np.float64)
+        if len(boxed) == 0:
             continue
-        inputs = {f.index: f for f in truth.frames}
-        for fr in rec.frames:
-            src = inputs.get(fr.index)
-            if src is None:
-                continue
-            pts = finite_points(src.cloud.xyz)
-            boxed = pts[in_box(pts, lo, hi)].astype(np.float64)
-            if len(boxed) == 0:
-                continue
-            for topic in {c.topic for c in fr.clouds}:
-                pc = latest_cloud(fr, topic)
-                if pc is None or pc.cloud is None:
-                    continue
-                q = finite_points(pc.cloud.xyz).astype(np.float64)
-                if len(q) == 0 or len(q) >= 0.9 * len(boxed):
-                    continue  # not downsampled
-                best = min(((_voxel_fit(q, boxed, v), v) for v in sizes), key=lambda t: t[0][0])
-                (err, inside, origin), v = best
-                st = out.setdefault(
-                    topic,
-                    {"frames": 0, "pass": 0, "size": v, "origin": origin, "worst_count_error": 0.0},
-                )
-                st["frames"] += 1
-                st["worst_count_error"] = round(max(st["worst_count_error"], float(err)), 4)
-                st["pass"] += int(err <= tol and inside >= 0.98)
+        for topic, pc in _latest_clouds(fr):
+            q = finite_points(pc.cloud.xyz).astype(np.float64)
+            if len(q) == 0 or len(q) >= 0.9 * len(boxed):
+                continue  # not downsampled
+            best = min(((_voxel_fit(q, boxed, v), v) for v in sizes), key=lambda t: t[0][0])
+            (err, inside, origin), v = best
+            st = out.setdefault(
+                topic,
+                {"frames": 0, "pass": 0, "size": v, "origin": origin, "worst_count_error": 0.0},
+            )
+            st["frames"] += 1
+            st["worst_count_error"] = round(max(st["worst_count_error"], float(err)), 4)
+            st["pass"] += int(err <= tol and inside >= 0.98)
     ok = any(st["frames"] and st["pass"] / st["frames"] >= 0.9 for st in out.values())
     return ok, out
 
