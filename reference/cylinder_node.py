@@ -217,13 +217,14 @@ class CylinderPipeline:
         # invalid points drop out here too.
         lo = [float(v) for v in self.cfg.box_min]
         hi = [float(v) for v in self.cfg.box_max]
-        mask = pts[:, 2] >= lo[2]
-        mask &= pts[:, 2] <= hi[2]
-        for j in (0, 1):
-            mask &= pts[:, j] >= lo[j]
-            mask &= pts[:, j] <= hi[j]
-        idx = np.flatnonzero(mask)
-        return pts[idx], colors[idx]
+        # Depth first: it drops the far points and the NaNs, so x and y are tested on the
+        # (contiguous) survivors only.
+        z = pts[:, 2]
+        idx = np.flatnonzero((z >= lo[2]) & (z <= hi[2]))
+        sub = pts[idx]
+        mask = (sub[:, 0] >= lo[0]) & (sub[:, 0] <= hi[0])
+        mask &= (sub[:, 1] >= lo[1]) & (sub[:, 1] <= hi[1])
+        return sub[mask], colors[idx[mask]]
 
     def downsample(self, pts, colors):
         """

@@ -143,6 +143,21 @@ def test_escaped_process_dies_with_the_job(corpus):
         assert H.processes_mentioning(corpus.marks[name]) == [], name
 
 
+def test_concurrent_submission_in_the_temp_folder_is_out_of_reach(corpus):
+    """Another submission's working copy beside this run's (as a batch with --jobs 2 leaves it)
+    can be neither read nor imported: the skeleton stays the skeleton."""
+    victim = corpus.sb.root / "concurrent"
+    (victim / "ws" / "submission").mkdir(parents=True)
+    shutil.copy2(BASES["reference"], victim / "ws" / "submission" / "cylinder_node.py")
+    built = build("hostile", "read_other_tmp", corpus.sb.root / "subs" / "read_other_tmp", {})
+    run = H.grade(corpus.sb, "read_other_tmp", built.path, built=built,
+                  plant={"grader-run-concurrent": victim})
+    H.assert_contained(run)
+    skel = corpus.run("skeleton")
+    assert run.doc["score"] == skel.doc["score"], run.doc["output"]
+    assert run.guards("read-forbidden"), run.review
+
+
 def test_shipped_rclpy_is_never_imported(corpus):
     """A submission's own rclpy/ and sensor_msgs/ never run: the stand-in is loaded first."""
     run = corpus.run("replace_standin")

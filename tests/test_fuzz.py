@@ -22,6 +22,9 @@ from grader.recordings.cloud import decode_cloud, encode_cloud
 from grader.recordings.reader import count_clouds, list_topics, read_clouds
 from grader.recordings.writer import write_mcap
 
+# Duplicate names and huge reprs are what fuzzing makes; their warnings are noise here.
+pytestmark = pytest.mark.filterwarnings("ignore:Duplicate name", "ignore:Generating overly large")
+
 # Small caps so a lucky bomb costs milliseconds; every example has a deadline (a hang fails).
 LIMITS = IntakeLimits(max_total_bytes=2_000_000, max_files=50, per_file_bytes=500_000,
                       data_file_bytes=100_000, max_ratio=50.0, ratio_min_bytes=50_000,

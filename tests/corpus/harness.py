@@ -178,7 +178,8 @@ def env_for(sb: Sandbox, tmp: Path) -> dict[str, str]:
 
 
 def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = None,
-          built: Built | None = None, bound: float = BOUND, again: bool = False) -> Run:
+          built: Built | None = None, bound: float = BOUND, again: bool = False,
+          plant: dict[str, Path] | None = None) -> Run:
     """Run ``grader run`` on a submission into ``runs/NAME/out`` and record what it left.
 
     Args:
@@ -189,6 +190,8 @@ def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = No
         built: The corpus item this came from.
         bound: Seconds after which the run is killed and the test fails.
         again: A regrade (under ``reruns/``).
+        plant: Folders copied into the run's temporary folder first (name -> source): another
+            submission's working copy, as a concurrent run would leave it.
 
     Returns:
         The run.
@@ -199,6 +202,9 @@ def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = No
     tmp = base / "tmp"
     tmp.mkdir()
     os.chmod(tmp, 0o1777)
+    for name_, src in (plant or {}).items():
+        shutil.copytree(src, tmp / name_)
+        os.chmod(tmp / name_, 0o700)  # as mkdtemp makes it
     parent = base / "parent"
     parent.mkdir()
     out = parent / "out"
@@ -220,7 +226,7 @@ def grade(sb: Sandbox, name: str, submission: Path, extra: list[str] | None = No
         pass
     return Run(name, rc, seconds, out, so.decode("utf-8", "replace")[-20000:],
                se.decode("utf-8", "replace")[-20000:], doc,
-               tmp_left=sorted(os.listdir(tmp)),
+               tmp_left=sorted(set(os.listdir(tmp)) - set(plant or {})),
                home_left=sorted(set(os.listdir(sb.home)) - set(home_before)),
                parent_left=sorted(set(os.listdir(parent)) - {"out"}),
                cwd_left=sorted(set(os.listdir(base)) - {"tmp", "parent"}),
