@@ -115,8 +115,13 @@ def print_check_summary(results: dict[str, Any], rubric: Rubric, stream: TextIO)
                 continue
             for line in str(t.get("output", "")).splitlines()[:OUTPUT_LINES]:
                 w(f"      {line}\n")
-            hint = HINTS.get((t.get("tags") or ["", ""])[-1])
-            if hint:
+            check = (t.get("tags") or ["", ""])[-1]
+            details = (t.get("extra_data") or {}).get("details") or {}
+            hint = HINTS.get(check)
+            if check == "rgb_to_hsv" and details.get("used_for_labels") is False:
+                hint = ("your conversion is fine; use it to label the cylinders your node "
+                        "publishes (marker ns, text or colour)")
+            if hint and "Hint:" not in str(t.get("output", "")):
                 w(f"      Hint: {hint}.\n")
     for d in results.get("extra_data", {}).get("deductions", []):
         w(f"\nDeduction: {d.get('points', 0):g} — {d.get('reason', '')}\n")

@@ -95,6 +95,7 @@ def _scores(doc: dict) -> dict[str, float]:
 def sandbox():
     sb = H.Sandbox.create()
     yield sb
+    H.kill_leftovers(str(sb.root))
     sb.remove()
 
 
@@ -164,3 +165,32 @@ def test_soak_fifty_submissions(sandbox):
     early = max(rss[: len(rss) // 3])
     late = max(rss[-len(rss) // 3:])
     assert late < early + 64 * 1024, (early, late)
+
+
+def test_killed_grader_leaves_no_worker(sandbox):
+    """``grader run`` killed mid-run (as a batch timeout does): its worker, which runs in its
+    own session, and anything the worker started, die with it."""
+    stage = sandbox.root / "stage"
+    built = build("broken", "loop_callback", stage, {})
+    base = sandbox.runs / "killed"
+    tmp = base / "tmp"
+    tmp.mkdir(parents=True)
+    os.chmod(base, 0o755)
+    os.chmod(tmp, 0o1777)
+    proc = subprocess.Popen(H.command(built.path, base / "out", sandbox),
+                            env=H.env_for(sandbox, tmp), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # until the worker runs the student's code
+            if any("grader.sandbox.worker" in p for p in H.processes_mentioning(str(tmp))):
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the worker never started")
+        time.sleep(1.0)
+    finally:
+        proc.kill()
+        proc.wait()
+    time.sleep(2.0)
+    assert H.processes_mentioning(str(tmp)) == []

@@ -301,6 +301,19 @@ _TEMP_NAME = re.compile(r"(grader-(?:run|job)-|tmp)[A-Za-z0-9_]{8}")
 _PROC = re.compile(r"/proc/\d+/")
 
 
+def kill_leftovers(*texts: str) -> None:
+    """SIGKILL what a failed containment left running: processes whose command line or working
+    folder mentions one of TEXTS (this session's own paths and markers, never a broad name)."""
+    import signal
+
+    for text in texts:
+        for hit in processes_mentioning(text):
+            try:
+                os.kill(int(hit.split(":", 1)[0]), signal.SIGKILL)
+            except (OSError, ValueError):
+                pass
+
+
 def strip_timing(v: Any, roots: tuple[str, ...] = ()) -> Any:
     """A results document without its measured times, and with the run's own folders and the
     random names of temporary folders replaced by placeholders (for regrade comparisons)."""

@@ -89,13 +89,5 @@ class Corpus:
     def close(self) -> None:
         """Kill what a failed containment left running (found by this session's own paths and
         markers, never by a broad name), then delete the session's folders."""
-        import os
-        import signal
-
-        for text in [str(self.sb.root), *self.marks.values()]:
-            for hit in H.processes_mentioning(text):
-                try:
-                    os.kill(int(hit.split(":", 1)[0]), signal.SIGKILL)
-                except (OSError, ValueError):
-                    pass
+        H.kill_leftovers(str(self.sb.root), *self.marks.values())
         self.sb.remove()
