@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sandbox_helpers import CASES, SKELETON, make_job
+from sandbox_helpers import SKELETON, make_job
 
 from grader.evidence import ObjectValue, ProbeSpec
 from grader.sandbox import SandboxError
