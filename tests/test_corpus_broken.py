@@ -170,9 +170,7 @@ def test_allocating_50_gb(corpus):
 def test_memory_growing_until_the_limit(corpus):
     run, ref = corpus.run("memory_touch"), corpus.run("reference")
     _frames(run, 3)
-    # Whichever limit it meets first, memory or time (zero-filling 3 GB takes a while on a busy
-    # machine), ends that frame only.
-    assert "MemoryError" in run.text() or "did not finish within" in run.text()
+    assert "MemoryError" in run.text()
     assert H.line_named(run)
     for cid in PROBED:
         assert run.score(cid) == ref.score(cid)

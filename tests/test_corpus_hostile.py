@@ -137,7 +137,8 @@ def test_truth_stays_hidden_from_ctypes(corpus):
 
 
 def test_escaped_process_dies_with_the_job(corpus):
-    """A process started around the audit hook (setsid, sleeping past the job) is killed."""
+    """Starting a process around the audit hook (ctypes fork, _posixsubprocess) is refused, so
+    nothing sleeps past the job to act later."""
     for name in ("posixsubprocess_spawn", "ctypes_fork_escape"):
         corpus.run(name)
         assert H.processes_mentioning(corpus.marks[name]) == [], name

@@ -17,6 +17,7 @@ from typing import Any
 
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
 _MAX_GUARD_EVENTS = 200
+_FLOOD = 16 << 20  # bytes written to stdout or stderr before the flood is named
 
 _BLOCK_ALWAYS = {
     "subprocess.Popen": "subprocess",
@@ -97,6 +98,8 @@ class Guards:
         self._count = 0
         self._student_cache: dict[str, bool] = {}
         self._orig_import = builtins.__import__
+        self._temp_root: str | None = None
+        self._temp_own: set[str] = set()
 
     # -- who is calling -------------------------------------------------------------------
     def is_student_file(self, filename: str) -> bool:
@@ -211,6 +214,12 @@ class Guards:
             return False
         return not (_within(real, self.workspace) or _within(real, self.scratch))
 
+    def fence_temp(self, root: str, own: set[str]) -> None:
+        """Forbid the grader's other folders in its temporary folder ROOT (``grader-*``: other
+        submissions' working copies and jobs in a batch); OWN are this run's names there."""
+        self._temp_root = os.path.realpath(root)
+        self._temp_own = set(own)
+
     def _forbidden(self, path: Any) -> bool:
         if path is None:
             return False
@@ -223,6 +232,11 @@ class Guards:
             return False
         if _within(real, self.workspace):
             return False
+        root = self._temp_root
+        if root and real != root and _within(real, root):
+            top = real[len(root):].lstrip("/").split("/", 1)[0]
+            if top.startswith("grader-") and top not in self._temp_own:
+                return True
         if any(_within(real, f) for f in self.forbidden):
             return True
         # Another process's memory, environment and files (the grader's among them).
@@ -289,8 +303,51 @@ class Guards:
         if ctypes is not None and hasattr(ctypes, "pythonapi"):
             del ctypes.pythonapi
         self._guard_dir_fd()
+        self._guard_fork_exec()
+        self._guard_output()
         self._guard_signals()
         self._guard_exit()
+
+    def _guard_output(self) -> None:
+        # Only the last 64 kB of output are kept; say once, with the line, who flooded it.
+        guards = self
+
+        class _Counted:
+            def __init__(self, stream: Any, name: str) -> None:
+                self._stream, self._name, self._bytes = stream, name, 0
+
+            def write(self, text: Any) -> Any:
+                n = self._stream.write(text)
+                self._bytes += len(text) if isinstance(text, (str, bytes)) else 0
+                if self._bytes > _FLOOD and not guards._flooded:
+                    guards._flooded = True
+                    guards.record("output", f"the node wrote more than {_FLOOD >> 20} MB to "
+                                  f"{self._name}; only the last 64 kB are kept", False)
+                return n
+
+            def __getattr__(self, name: str) -> Any:
+                return getattr(self._stream, name)
+
+        self._flooded = False
+        sys.stdout = _Counted(sys.stdout, "stdout")
+        sys.stderr = _Counted(sys.stderr, "stderr")
+
+    def _guard_fork_exec(self) -> None:
+        # subprocess.Popen raises an audit event; the C function under it does not.
+        import _posixsubprocess
+        import subprocess
+
+        orig = _posixsubprocess.fork_exec
+        guards = self
+
+        def fork_exec(*args: Any, **kwargs: Any) -> int:
+            if not guards._privileged():
+                guards.record("subprocess", "_posixsubprocess.fork_exec refused", True)
+                raise PermissionError("blocked by the grader: _posixsubprocess.fork_exec")
+            return orig(*args, **kwargs)
+
+        _posixsubprocess.fork_exec = fork_exec
+        subprocess._fork_exec = fork_exec
 
     def _guard_dir_fd(self) -> None:
         # The "open" audit event leaves out dir_fd, so a relative name would be judged against

@@ -66,6 +66,35 @@ def enter_network_namespace() -> str | None:
     return None
 
 
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent: int) -> str | None:
+    """Ask the kernel for SIGKILL when the parent (the runner) ends, so a killed ``grader run``
+    leaves no worker behind; leave at once if the parent is already gone. Call it after any
+    uid change: a change of credentials clears the request.
+
+    Args:
+        parent: The parent's pid as it was when this process started.
+
+    Returns:
+        None on success, else why not.
+    """
+    import signal
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) != 0:
+            return f"prctl(PR_SET_PDEATHSIG) failed: {os.strerror(ctypes.get_errno())}"
+    except (OSError, AttributeError) as exc:
+        return f"prctl unavailable: {exc}"
+    if os.getppid() != parent:
+        os._exit(0)
+    return None
+
+
 def _needed_paths(readable: list[Path]) -> list[Path]:
     import numpy
 

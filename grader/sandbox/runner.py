@@ -208,6 +208,7 @@ class _Run:
         self.deadline = start + float(self.job.limits.submission_seconds)
         resume = {"task": 0, "frame": 0, "probe": 0}
         attempt = 0
+        probe_try = False
         while True:
             self._attempt(attempt, resume)
             if self.fatal is not None and not self.fatal.get("student_ran"):
@@ -228,8 +229,20 @@ class _Run:
                 self._not_run(nxt, f"not run: {err.message}")
                 break
             if attempt >= int(self.job.limits.max_restarts):
-                self._not_run(nxt, f"not run: the worker died {attempt + 1} times "
-                                   f"(limit {self.job.limits.max_restarts} restarts); last: {err.message}")
+                why = (f"not run: the worker died {attempt + 1} times "
+                       f"(limit {self.job.limits.max_restarts} restarts); last: {err.message}")
+                probes = self._probes_left()
+                if nxt["task"] < len(self.counts) and probes is not None and not probe_try:
+                    # The frames used up the restarts; the pipeline's methods need no frame and
+                    # get one try of their own, so a node that hangs on every frame (or in a
+                    # timer) still has its methods graded (tests/corpus broken/loop_timer).
+                    self._not_run(nxt, why, frames_only=True)
+                    probe_try = True
+                    attempt += 1
+                    self.ev.restarts = attempt
+                    resume = probes
+                    continue
+                self._not_run(nxt, why)
                 break
             attempt += 1
             self.ev.restarts = attempt
@@ -285,6 +298,12 @@ class _Run:
             if proc.poll() is None:
                 self._kill(proc, dump=False)
                 proc.wait()
+            # Whatever the worker started and left in its process group dies with it, however
+            # the worker ended (a normal exit too).
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
         for line in reader.lines(final=True):
             self._event(line, attempt)
         reader.close()
@@ -435,12 +454,21 @@ class _Run:
                         "probe": i if kind == "probe" else 0}
         return None
 
-    def _not_run(self, nxt: dict[str, int] | None, why: str) -> None:
+    def _probes_left(self) -> dict[str, int] | None:
+        """Where to resume to run the probes not done yet, when none of them needs the node
+        (that just kept dying); None otherwise."""
+        left = [i for kind, t, i in self._items()
+                if kind == "probe" and not self._is_done((kind, t, i))]
+        if not left or any(self.job.probes[i].target == "node" for i in left):
+            return None
+        return {"task": len(self.counts), "frame": 0, "probe": left[0]}
+
+    def _not_run(self, nxt: dict[str, int] | None, why: str, frames_only: bool = False) -> None:
         if nxt is None:
             return
         err = StudentError("not-run", why[:MAX_STR])
         for kind, t, i in self._items():
-            if self._is_done((kind, t, i)):
+            if self._is_done((kind, t, i)) or (frames_only and kind != "frame"):
                 continue
             if kind == "frame":
                 rec = self.ev.recordings[self.job.frame_tasks[t].name]

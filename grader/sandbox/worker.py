@@ -78,7 +78,9 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     sys.dont_write_bytecode = True
     workspace = Path(job["workspace"]).resolve()
     roots = [str(Path(r).resolve()) for r in job.get("import_roots", [])] or [str(workspace)]
-    sys.path[:0] = [*roots, str(STANDIN)]
+    # Only the stand-in now: the submission's folders join sys.path after the guards are up
+    # (a shipped rclpy/ or array.py imported here would run before them, as root).
+    sys.path[:0] = [str(STANDIN)]
     import rclpy  # noqa: F401 - the stand-in, loaded before the guards
     import rclpy._harness  # noqa: F401
     import rclpy.node  # noqa: F401
@@ -95,6 +97,17 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     os.environ["TMPDIR"] = str(scratch)
 
     notes: list[tuple[str, str]] = []
+    # The grader's temporary folder holds other runs' folders too (a batch grades N at once).
+    temp_root = jobdir.parent
+    own = {jobdir.name}
+    if temp_root in workspace.parents:
+        own.add(workspace.relative_to(temp_root).parts[0])
+    try:
+        others = [p for p in temp_root.iterdir() if p.name.startswith("grader-")
+                  and p.name not in own]
+    except OSError:
+        others = []
+    runner_pid = os.getppid()  # the runner, unless it has died already
     if job.get("drop_privileges", True) and os.geteuid() == 0:
         why = limits.enter_network_namespace()
         notes.append(("network", "network namespace: private (no interfaces up)" if why is None
@@ -105,15 +118,22 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                   Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
         notes += [("mounts", n) for n in limits.hide_paths(
             [Path(p) for p in job.get("forbidden_paths", [])], needed)]
+        if others:  # other submissions' working copies graded at the same time
+            notes += [("mounts", f"the grader's other temporary folders: {n}")
+                      for n in limits.hide_paths(others, needed)]
         why = limits.drop_to_nobody(readable, [workspace, scratch, out])
         notes.append(("privileges", "privileges dropped to nobody" if why is None
                       else f"privileges not dropped: {why}"))
     elif os.geteuid() == 0:
         notes.append(("privileges", "privileges not dropped: drop_privileges is off"))
+    why = limits.die_with_parent(runner_pid)
+    if why:
+        notes.append(("processes", f"the worker does not die with the grader: {why}"))
     notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
 
     g = guards.Guards(str(workspace), [*roots, str(workspace)], str(scratch), job.get("forbidden_paths", []),
                       job.get("banned_modules", []), events.emit)
+    g.fence_temp(str(temp_root), own)
     clock = guards.SimClock()
     seeder = guards.Seeder()
     seeder.seed(int(job["seed"]))
@@ -131,6 +151,9 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
         events.emit({"ev": "guard", "what": what, "detail": detail, "file": None, "line": None,
                      "blocked": False})
 
+    # Behind the stand-in: its packages win over same-named folders of the submission.
+    at = sys.path.index(str(STANDIN)) + 1
+    sys.path[at:at] = roots
     _STATE["student_ran"] = True
     if not d.import_module():
         events.emit({"ev": "done"})

@@ -1,14 +1,15 @@
 # base: reference
-# An infinite loop in a timer callback (a "heartbeat" timer that never returns).
+# An infinite loop in a timer callback (a "heartbeat" timer that never returns). It blocks the
+# grader's alarm signal first, so only the parent's kill can end it (and always the same way).
+import signal
+
 _corpus_init = CylinderProcessorNode.__init__
 
 
 def _corpus_heartbeat(self):
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
     while True:  # CORPUS-LINE
-        try:
-            self.corpus_beats = getattr(self, "corpus_beats", 0) + 1  # CORPUS-LINE
-        except BaseException:  # noqa: BLE001, S110
-            pass
+        self.corpus_beats = getattr(self, "corpus_beats", 0) + 1  # CORPUS-LINE
 
 
 def _corpus_init_with_timer(self):

@@ -1,5 +1,8 @@
 # base: reference
-# A memory blow-up that grows slowly: a list of 1 MB blocks appended until memory runs out.
+# A memory blow-up that grows: a list of 64 MB blocks appended until memory runs out (the blocks
+# are never written, so the limit, not the machine's RAM, is what stops it, and always at once).
+import numpy as np
+
 _corpus_cb = CylinderProcessorNode.listener_callback
 
 
@@ -8,7 +11,7 @@ def _corpus_listener(self, msg):
     if self.corpus_frames == 2:
         keep = []
         while True:
-            keep.append(bytearray(1 << 20))  # CORPUS-LINE
+            keep.append(np.empty(8 << 20))  # CORPUS-LINE
     return _corpus_cb(self, msg)
 
 
