@@ -440,7 +440,8 @@ class Pipeline:
                 lines.append(f"Your node could not be constructed: {run.construct_error.short()}")
             total = sum(len(r.frames) for r in run.recordings.values())
             ok = sum(1 for r in run.recordings.values() for f in r.frames if f.ok)
-            lines.append(f"Your node processed {ok} of {total} frames without an error.")
+            if run.imported and run.constructed:
+                lines.append(f"Your node processed {ok} of {total} frames without an error.")
             if run.stopped:
                 lines.append(f"The run was stopped: {run.stopped.short()}")
         for res in checks:

@@ -47,3 +47,8 @@ def test_upright_markers_pass_identity_fails_with_hint():
 def test_no_markers_scores_zero():
     res = check_markers(context([frame_run(0)], [frame_truth(0)]), {})
     assert res.score == 0.0 and "No CYLINDER markers" in res.output
+
+
+def test_markers_at_nan_positions_are_not_credited():
+    bad = [frame_run(0, markers=[cylinder_marker(float("nan"), 0.1, 1.2)])]
+    assert check_markers(context(bad, [frame_truth(0)]), {}).score == 0.0

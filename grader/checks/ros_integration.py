@@ -132,7 +132,9 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     example_lying = None
     for name, idx, m in markers:
         axis = marker_axis(m.orientation)
-        is_up = axis is not None and abs(axis[1]) >= math.cos(tol)
+        # A marker RViz cannot place (NaN/inf position or size) is not an upright cylinder.
+        placed = all(math.isfinite(v) for v in (*m.position, *m.scale))
+        is_up = placed and axis is not None and abs(axis[1]) >= math.cos(tol)
         frame_ok = m.frame_id == _input_frame(ctx, name)
         upright += int(is_up and frame_ok)
         wrong_frame += int(not frame_ok)
