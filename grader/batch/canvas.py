@@ -246,7 +246,7 @@ def collect_submissions(
     elif input_path.is_file() and zipfile.is_zipfile(input_path):
         try:
             zf = zipfile.ZipFile(input_path)
-        except (OSError, zipfile.BadZipFile) as exc:
+        except (OSError, zipfile.BadZipFile, NotImplementedError, EOFError, ValueError) as exc:
             raise BatchError(f"{input_path}: cannot read the zip: {exc}") from exc
         total = 0
         for info in zf.infolist():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import stat
+import struct
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -87,7 +88,10 @@ def zip_entries(path: Path, limits: IntakeLimits, label: str) -> Iterator[list[E
     """
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+    # zipfile raises NotImplementedError for an unknown version, struct.error or EOFError for
+    # a damaged directory: all mean the same to a student.
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError, EOFError,
+            struct.error, RuntimeError) as exc:
         raise IntakeError(f"{label} is not a readable zip file ({exc})") from exc
     with zf:
         infos = zf.infolist()

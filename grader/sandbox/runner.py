@@ -354,10 +354,39 @@ class _Run:
                 ec = self.exit_call
                 err.message = f"os._exit({ec.get('code')}) ended the process"
                 where = (ec.get("file"), ec.get("line")) if ec.get("file") else where
+        if where and where[0] and reason in ("timeout", "submission"):
+            # Where a hang is interrupted inside a loop is a matter of timing; the loop that
+            # never ends is not, so a regrade names the same line.
+            header = self._loop_header(where[0], where[1])
+            if header is not None and header != where[1]:
+                where = (where[0], header)
+                err.message += " inside the loop that starts here"
         if where and where[0]:
             err.file, err.line = where[0], where[1]
             err.text = self._source(where[0], where[1])
         return err
+
+    def _loop_header(self, rel: str, line: int | None) -> int | None:
+        """The first line of the innermost for/while loop of ``rel`` that holds ``line``."""
+        import ast
+
+        if not line:
+            return None
+        for r in [self.ws, *self.roots]:
+            p = (r / rel).resolve()
+            if p.is_file() and (p == r or r in p.parents):
+                try:
+                    tree = ast.parse(p.read_bytes())
+                except (SyntaxError, ValueError, OSError):
+                    return None
+                best = None
+                for node in ast.walk(tree):
+                    if isinstance(node, (ast.For, ast.While, ast.AsyncFor)):
+                        end = getattr(node, "end_lineno", None) or node.lineno
+                        if node.lineno <= line <= end and (best is None or node.lineno > best):
+                            best = node.lineno
+                return best
+        return None
 
     def _fault_location(self, attempt: int) -> tuple[str | None, int | None] | None:
         p = self.out / f"fault.{attempt}.txt"
