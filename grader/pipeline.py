@@ -9,8 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
@@ -510,12 +508,3 @@ def _zero(rubric, public_only: bool, why: str) -> list[CheckResult]:
         CheckResult(spec.id, spec.category, spec.name, 0.0, spec.points, f"Not graded: {why}")
         for spec in rubric.checks(public_only)
     ]
-
-
-def finite_or_none(x: Any) -> float | None:
-    """A float when finite, else None (for JSON)."""
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if np.isfinite(v) else None

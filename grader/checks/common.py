@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from grader.evidence import FrameRun, PublishedCloud, RunEvidence, StudentError
+from grader.evidence import FrameRun, PublishedCloud, RunEvidence
 
 SKELETON_BOX = (np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0]))
 SKELETON_VOXEL = 0.02
@@ -128,10 +128,6 @@ def latest_cloud(frame: FrameRun, topic: str) -> PublishedCloud | None:
     return clouds[-1] if clouds else None
 
 
-def graded_recordings(run: RunEvidence, skip: str | None) -> list[str]:
-    return [n for n in run.recordings if n != skip]
-
-
 def not_run_reason(run: RunEvidence) -> str | None:
     """Why nothing ran at all, in plain words, or None when the node ran."""
     if not run.imported:
@@ -141,10 +137,6 @@ def not_run_reason(run: RunEvidence) -> str | None:
         err = run.construct_error
         return "your node could not be constructed" + (f": {err.short()}" if err else "")
     return None
-
-
-def error_line(err: StudentError | None) -> str:
-    return err.short() if err else "no error recorded"
 
 
 def as_arrays(value: Any) -> list[np.ndarray]:
