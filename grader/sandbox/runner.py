@@ -358,7 +358,7 @@ class _Run:
             # Where a hang is interrupted inside a loop is a matter of timing; the loop that
             # never ends is not, so a regrade names the same line.
             header = self._loop_header(where[0], where[1])
-            if header is not None and header != where[1]:
+            if header is not None:
                 where = (where[0], header)
                 err.message += " inside the loop that starts here"
         if where and where[0]:
