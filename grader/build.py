@@ -21,6 +21,9 @@ from grader.resources import data_root, package_dir
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 EDITION_FILE = "EDITION"
 IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "_data", ".pytest_cache")
+# Modules that exist only to make what is withheld: the hidden stress scenes' layouts (the
+# scene generator runs without it and knows only the public recordings).
+HIDDEN_MODULES = ("grader/recordings/stress.py",)
 
 
 class BuildError(GraderError):
@@ -102,6 +105,8 @@ def stage_student_tree(stage: Path, source_root: Path | None = None) -> Withheld
         raise BuildError(f"{rubrics}: no rubrics to ship")
     w = withheld(rubrics)
     shutil.copytree(root / "grader", stage / "grader", ignore=IGNORE)
+    for rel in HIDDEN_MODULES:
+        (stage / rel).unlink(missing_ok=True)
     for mod in (stage / "grader" / "checks").glob("*.py"):
         text = mod.read_text("utf-8")
         stripped = strip_checks(text, w.checks)
@@ -158,6 +163,12 @@ def wheel_leaks(wheel: Path, w: Withheld) -> list[str]:
             parts = name.split("/")
             if "reference" in parts:
                 leaks.append(f"{name}: the reference solution")
+            if name in HIDDEN_MODULES:
+                leaks.append(f"{name}: a module that makes what is withheld")
+            if name.endswith(".py"):
+                text = zf.read(name).decode("utf-8", errors="replace")
+                leaks += [f"{name}: names hidden recording {rec}" for rec in sorted(w.recordings)
+                          if re.search(rf"\b{re.escape(rec)}\b", text)]
             for rec in w.recordings:
                 if any(p == rec or p.startswith(f"{rec}.") for p in parts):
                     leaks.append(f"{name}: hidden recording {rec}")

@@ -13,7 +13,7 @@ import pytest
 import yaml
 from batch_cases.cases import ROOT, sources
 
-from grader.build import strip_checks, withheld
+from grader.build import HIDDEN_MODULES, strip_checks, wheel_leaks, withheld
 
 HIDDEN = withheld(ROOT / "rubrics")
 
@@ -70,6 +70,35 @@ def test_wheel_holds_none_of_the_withheld(wheel: Path) -> None:
         for rec in rubric["recordings"]:
             assert f"grader/_data/fixtures/recordings/{rec}.truth.json" in names
         assert zf.read("grader/EDITION") == b"student\n"
+        # The layouts of the hidden scenes are not there to regenerate them from.
+        assert HIDDEN_MODULES and not set(HIDDEN_MODULES) & set(names)
+        for rec in HIDDEN.recordings:
+            assert not [n for n in names if n.endswith(".py") and rec in zf.read(n).decode()], rec
+    assert wheel_leaks(wheel, HIDDEN) == []
+
+
+def test_wheel_leaks_names_a_hidden_module_and_a_hidden_name(tmp_path: Path) -> None:
+    whl = tmp_path / "x.whl"
+    with zipfile.ZipFile(whl, "w") as zf:
+        zf.writestr(HIDDEN_MODULES[0], "")
+        zf.writestr("grader/other.py", f"NAME = '{sorted(HIDDEN.recordings)[0]}'\n")
+    leaks = wheel_leaks(whl, HIDDEN)
+    assert any(HIDDEN_MODULES[0] in x for x in leaks)
+    assert any("grader/other.py" in x and "names hidden recording" in x for x in leaks)
+
+
+def test_installed_edition_cannot_make_the_hidden_scenes(student_venv: Path,
+                                                       tmp_path: Path) -> None:
+    py = student_venv / "bin" / "python"
+    code = ("from grader.recordings import scenes, RecordingError\n"
+            "print(sorted(scenes.SPECS))\n"
+            f"for n in {sorted(HIDDEN.recordings)!r}:\n"
+            "    try:\n        scenes.build_scene(n, 1)\n    except RecordingError:\n"
+            "        print('refused', n)\n")
+    out = subprocess.run([str(py), "-c", code], capture_output=True, text=True, check=True,
+                         cwd=tmp_path).stdout.splitlines()
+    assert out[0] == "['rgbd_bag_0', 'rgbd_bag_1', 'rgbd_bag_2']"
+    assert out[1:] == [f"refused {n}" for n in sorted(HIDDEN.recordings)]
 
 
 def test_strip_checks_removes_only_the_hidden() -> None:

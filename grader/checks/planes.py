@@ -36,8 +36,8 @@ DEFAULTS: dict[str, Any] = {
     # than the 4 cm cells moves points across a cell border.
     "kept_neighbourhood": 1,
     # Not for walls: a wall taken for the floor leaves its noisy outliers scattered over
-    # its cells, and a neighbourhood would count those as kept (measured on stress_wall:
-    # kept walls 0.93-0.98 of cells without it, removed walls 0.02-0.22 at a 2-3 cm
+    # its cells, and a neighbourhood would count those as kept (measured on the wall stress
+    # scene: kept walls 0.93-0.98 of cells without it, removed walls 0.02-0.22 at a 2-3 cm
     # threshold; with a neighbourhood removed walls read 0.56-0.80).
     "wall_neighbourhood": 0,
     # Cylinder points this close to a floor/table are removed with it by a correct node.

@@ -14,6 +14,11 @@ from grader.recordings.cloud import encode_cloud
 from grader.recordings.model import OAKD_FRAME, CloudMessage
 from grader.recordings.truth import Cylinder, Plane, TruthFrame
 
+try:
+    from grader.recordings import stress as _hidden
+except ImportError:  # the student edition is built without the hidden stress scenes
+    _hidden = None
+
 # The camera is 0.30 m above the floor; the world frame is the optical frame of the camera at
 # its nominal pose (x right, y down, z forward), so the floor is the plane y = +0.30.
 CAMERA_HEIGHT = 0.30
@@ -645,13 +650,11 @@ SPECS: dict[str, Spec] = {
         Spec("rgbd_bag_0", "one green cylinder about 1.2 m ahead", 10, 4),
         Spec("rgbd_bag_1", "camera moving around five red, green and blue cylinders", 24, 8),
         Spec("rgbd_bag_2", "three cylinders: red, pink and blue", 10, 4),
-        Spec("stress_wall", "a wall bigger in view than the floor, a cylinder in front", 3, 2),
-        Spec("stress_table", "a low table top in view beside and in front of cylinders", 3, 2),
-        Spec("stress_close_pair", "two cylinders with centres 15 cm apart", 3, 2),
-        Spec("stress_half_view", "a cylinder half out of the image at the right edge", 3, 2),
-        Spec("stress_far", "one cylinder beyond 2 m, one inside the 2 m box", 3, 2),
     )
 }
+
+if _hidden is not None:
+    SPECS.update({n: Spec(n, *v) for n, v in _hidden.SPECS.items()})
 
 
 def _jit(rng: np.random.Generator, a: float = 0.02) -> float:
@@ -689,27 +692,8 @@ def build_scene(name: str, seed: int) -> Scene:
         sc.planes += [_wall_z(3.0 + j(0.1), x1=1.3), _wall_x(1.3)]
         for color, x, z in (("red", -0.4, 1.5), ("pink", 0.05, 1.25), ("blue", 0.45, 1.7)):
             sc.cylinders.append(cylinder(color, x + j(), z + j(), rng))
-    elif name == "stress_wall":
-        sc.planes += [_wall_z(1.6 + j(0.05))]
-        sc.cylinders += [cylinder("red", 0.1 + j(), 1.1 + j(), rng)]
-    elif name == "stress_table":
-        sc.planes += [_wall_z(3.0 + j(0.1))]
-        sc.boxes += _table(-0.85, -0.05, 0.85, 1.45, 0.18, rng)
-        sc.cylinders += [cylinder("blue", 0.2 + j(), 1.15 + j(), rng),
-                         cylinder("green", -0.3 + j(), 1.8 + j(), rng)]
-    elif name == "stress_close_pair":
-        sc.planes += [_wall_z(3.2 + j(0.1))]
-        x, z = j(0.05), 1.3 + j()
-        sc.cylinders += [cylinder("green", x - 0.075, z, rng), cylinder("blue", x + 0.075, z, rng)]
-    elif name == "stress_half_view":
-        sc.planes += [_wall_z(3.2 + j(0.1))]
-        z = 1.2 + j()
-        edge_x = (WIDTH - CX) / FX * z  # the right image border at depth z
-        sc.cylinders += [cylinder("green", edge_x, z, rng), cylinder("red", -0.2 + j(), 1.5, rng)]
-    elif name == "stress_far":
-        sc.planes += [_wall_z(4.5 + j(0.1))]
-        sc.cylinders += [cylinder("blue", 0.1 + j(), 2.6 + j(), rng),
-                         cylinder("green", -0.3 + j(), 1.4 + j(), rng)]
+    elif _hidden is not None and name in _hidden.SPECS:
+        _hidden.layout(name, sc, j, rng)
     return sc
 
 
@@ -731,8 +715,8 @@ def poses(name: str, n: int, seed: int) -> list[Pose]:
     rng = np.random.default_rng([seed, zlib.crc32(name.encode()), 2_000_000])
     base_pitch = math.radians(-2.0 + rng.uniform(-0.5, 0.5))
     base_roll = math.radians(rng.uniform(-1.0, 1.0))
-    if name == "stress_table":
-        base_pitch = math.radians(-7.0)  # look down at the low table
+    if _hidden is not None and name in _hidden.PITCH_DEG:
+        base_pitch = math.radians(_hidden.PITCH_DEG[name])
     out = []
     for i in range(n):
         t = i * PERIOD_NS / 1e9
