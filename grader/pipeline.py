@@ -13,14 +13,13 @@ from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
+from grader.sandbox.protocol import SETUP_NOTES
 
 if TYPE_CHECKING:
     from grader.progress import Progress
     from grader.run import GradeOptions
 
 SOURCE_CAP = 400_000  # characters of student source kept for the report
-# Guard events that describe the sandbox's own setup (kept in extra_data.isolation).
-ISOLATION_NOTES = {"network", "mounts", "privileges", "limits"}
 
 
 @dataclass
@@ -393,7 +392,7 @@ class Pipeline:
         if self.evidence is not None:
             for g in self.evidence.guards:
                 # What the sandbox observed of its own setup is not something the student did.
-                if g.what in ISOLATION_NOTES:
+                if g.what in SETUP_NOTES:
                     continue
                 if g.what != "import-banned":
                     where = f"{g.file}:{g.line}" if g.file else "run"
@@ -475,7 +474,7 @@ class Pipeline:
         if self.evidence is not None:
             meta["isolation"] = [
                 {"what": g.what, "detail": g.detail}
-                for g in self.evidence.guards if g.what in ISOLATION_NOTES
+                for g in self.evidence.guards if g.what in SETUP_NOTES
             ]
             meta["run"] = {
                 "imported": self.evidence.imported,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import resource
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +68,141 @@ def enter_network_namespace() -> str | None:
 
 
 PR_SET_PDEATHSIG = 1
+CLONE_NEWPID = 0x20000000
+_MS_PROC = 2 | 4 | 8  # nosuid, nodev, noexec
+PROC_REMOUNTED = False
+
+
+def enter_pid_namespace(private_mounts: bool) -> str | None:
+    """Go on as a process in a new PID namespace whose init ends with it (root only).
+
+    The calling process cannot start threads once it has unshared, so it forks twice: it
+    stays outside and relays the exit, the first child is the namespace's init (PID 1) and
+    relays too, and the second child returns here to run the rest. When that process ends,
+    init ends, and the kernel kills everything left in the namespace: a process that left the
+    process group (``setsid``) cannot outlive the job. Init also mounts a fresh ``/proc``
+    (inside the mount namespace) so other jobs' processes are out of sight.
+
+    Args:
+        private_mounts: Whether this process is in a private mount namespace; ``/proc`` is
+            remounted only then (otherwise the mount could reach the host's).
+
+    Returns:
+        None in the process that goes on inside the namespace (:data:`PROC_REMOUNTED` says
+        whether ``/proc`` was remounted); else why not, and the caller goes on unchanged.
+    """
+    if os.geteuid() != 0:
+        return "not root"
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.unshare(CLONE_NEWPID) != 0:
+            return f"unshare(CLONE_NEWPID) failed: {os.strerror(ctypes.get_errno())}"
+    except (OSError, AttributeError) as exc:
+        return f"unshare unavailable: {exc}"
+    status_r, status_w = os.pipe()
+    try:
+        first = os.fork()
+    except OSError as exc:
+        return f"fork into the namespace failed: {exc.strerror}"
+    if first > 0:
+        os.close(status_w)
+        _relay_outside(status_r)
+    os.close(status_r)
+    _die_with_parent_now(libc)
+    libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong,
+                           ctypes.c_char_p]
+    global PROC_REMOUNTED
+    PROC_REMOUNTED = private_mounts and libc.mount(b"proc", b"/proc", b"proc", _MS_PROC,
+                                                   None) == 0
+    try:
+        pid = os.fork()
+    except OSError:
+        os._exit(3)  # the outside relay reports exit 3, as for any worker failure
+    if pid > 0:
+        _relay_init(pid, status_w)
+    os.close(status_w)
+    _die_with_parent_now(libc)
+    return None
+
+
+def _quiet_relay() -> None:
+    # A relay only waits: it must not dump tracebacks into the fault file, die of the
+    # runner's SIGUSR1, or leave a core.
+    import faulthandler
+    import signal
+
+    faulthandler.disable()
+    try:
+        faulthandler.unregister(signal.SIGUSR1)
+    except (AttributeError, ValueError):
+        pass
+    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    try:
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    except (ValueError, OSError):
+        pass
+
+
+def _wait(pid: int) -> int:
+    while True:
+        try:
+            return os.waitpid(pid, 0)[1]
+        except InterruptedError:
+            continue
+        except ChildProcessError:
+            return 0
+
+
+def _relay_init(child: int, status_w: int) -> None:
+    """PID 1: reap everything; when the worker ends, hand its status out and end."""
+    _quiet_relay()
+    status = 0
+    while True:
+        try:
+            pid, st = os.wait()
+        except InterruptedError:
+            continue
+        except ChildProcessError:
+            break
+        if pid == child:
+            status = st
+            break
+    try:
+        os.write(status_w, str(status).encode())
+    finally:
+        os._exit(0)
+
+
+def _relay_outside(status_r: int) -> None:
+    """Outside the namespace: wait for init, then end the way the worker ended."""
+    import signal
+
+    _quiet_relay()
+    _wait(-1)
+    data = b""
+    while chunk := os.read(status_r, 64):
+        data += chunk
+    try:
+        status = int(data or b"0")
+    except ValueError:
+        status = 0
+    if os.WIFSIGNALED(status):
+        sig = os.WTERMSIG(status)
+        try:
+            signal.signal(sig, signal.SIG_DFL)
+        except (OSError, ValueError):  # SIGKILL, SIGSTOP: the default already
+            pass
+        os.kill(os.getpid(), sig)
+        time.sleep(1)
+    os._exit(os.WEXITSTATUS(status) if os.WIFEXITED(status) else 1)
+
+
+def _die_with_parent_now(libc: Any) -> None:
+    import signal
+
+    libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
 
 
 def die_with_parent(parent: int) -> str | None:
@@ -188,6 +324,7 @@ def drop_to_nobody(readable: list[Path], writable: list[Path]) -> str | None:
 
 
 CLONE_NEWNS = 0x00020000
+PRIVATE_MOUNTS = False  # set once hide_paths has made this process's mounts private
 _MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
 _MS_BIND, _MS_REC, _MS_PRIVATE = 4096, 16384, 1 << 18
 
@@ -220,6 +357,8 @@ def hide_paths(forbidden: list[Path], needed: list[Path]) -> list[str]:
     if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
         return [f"forbidden paths not hidden: cannot make mounts private: "
                 f"{os.strerror(ctypes.get_errno())}"]
+    global PRIVATE_MOUNTS
+    PRIVATE_MOUNTS = True
     need = [p.resolve() for p in needed]
     hidden, notes = 0, []
     for f in forbidden:

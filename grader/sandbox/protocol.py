@@ -20,6 +20,9 @@ MAX_DEPTH = 12  # nesting of an encoded value
 MAX_LOGS_PER_FRAME = 200
 MAX_MARKERS_PER_FRAME = 2000
 MAX_PUBLISHES_PER_FRAME = 500
+# Guard events that describe the sandbox's own setup, not the student's code (each attempt
+# sends them again; the results keep them in extra_data.isolation).
+SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes"})
 
 
 @dataclass

@@ -42,6 +42,7 @@ from grader.sandbox.protocol import (  # noqa: F401 - FrameTask, Limits re-expor
     MAX_EVENT_LINE,
     MAX_ITEMS,
     MAX_STR,
+    SETUP_NOTES,
     FrameTask,
     Limits,
     SandboxJob,
@@ -573,7 +574,7 @@ class _Run:
 
     def _on_guard(self, ev: dict[str, Any], attempt: int) -> None:
         what = _s(ev.get("what"), 64)
-        if attempt > 0 and what in ("network", "privileges", "limits", "mounts"):
+        if attempt > 0 and what in SETUP_NOTES:
             return  # the same notes again from a restarted worker
         self._guard(what, _s(ev.get("detail"), 500), _opt_s(ev.get("file"), 500),
                     _opt_int(ev.get("line")), ev.get("blocked") is not False)

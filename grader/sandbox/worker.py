@@ -121,6 +121,16 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
         if others:  # other submissions' working copies graded at the same time
             notes += [("mounts", f"the grader's other temporary folders: {n}")
                       for n in limits.hide_paths(others, needed)]
+        # After the mounts, before nobody: init needs root to mount its /proc. The process
+        # that stays outside must die with the runner too (init and the rest die with it).
+        limits.die_with_parent(runner_pid)
+        why = limits.enter_pid_namespace(limits.PRIVATE_MOUNTS)
+        if why is None:
+            runner_pid = os.getppid()  # now the namespace's init
+            notes.append(("processes", "PID namespace: own; nothing the node starts outlives "
+                          "it" + ("" if limits.PROC_REMOUNTED else "; /proc not remounted")))
+        else:
+            notes.append(("processes", f"PID namespace not entered: {why}"))
         why = limits.drop_to_nobody(readable, [workspace, scratch, out])
         notes.append(("privileges", "privileges dropped to nobody" if why is None
                       else f"privileges not dropped: {why}"))
