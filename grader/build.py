@@ -165,15 +165,13 @@ def wheel_leaks(wheel: Path, w: Withheld) -> list[str]:
                 leaks.append(f"{name}: the reference solution")
             if name in HIDDEN_MODULES:
                 leaks.append(f"{name}: a module that makes what is withheld")
-            if name.endswith(".py"):
-                text = zf.read(name).decode("utf-8", errors="replace")
-                leaks += [f"{name}: names hidden recording {rec}" for rec in sorted(w.recordings)
-                          if re.search(rf"\b{re.escape(rec)}\b", text)]
             for rec in w.recordings:
                 if any(p == rec or p.startswith(f"{rec}.") for p in parts):
                     leaks.append(f"{name}: hidden recording {rec}")
-            if name.endswith(".py") and "/checks/" in name:
-                text = zf.read(name).decode("utf-8", errors="replace")
+            text = zf.read(name).decode("utf-8", errors="replace") if name.endswith(".py") else ""
+            leaks += [f"{name}: names hidden recording {rec}" for rec in sorted(w.recordings)
+                      if text and re.search(rf"\b{re.escape(rec)}\b", text)]
+            if text and "/checks/" in name:
                 for cid in w.checks:
                     if re.search(rf"@register\(\s*['\"]{re.escape(cid)}['\"]", text):
                         leaks.append(f"{name}: hidden check {cid}")

@@ -11,8 +11,8 @@ import textwrap
 import time
 import uuid
 
-import psutil
 import pytest
+from corpus.harness import processes_mentioning
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="PID namespaces need root")
 
@@ -31,17 +31,6 @@ def _run(tail: str, timeout: float = 30) -> subprocess.CompletedProcess:
     code = SCRIPT.format(tail=textwrap.dedent(tail))
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=timeout, start_new_session=True)
-
-
-def _alive(mark: str) -> list[int]:
-    out = []
-    for p in psutil.process_iter(["cmdline"]):
-        try:
-            if any(mark in a for a in p.info["cmdline"] or []):
-                out.append(p.pid)
-        except (psutil.Error, TypeError):
-            pass
-    return out
 
 
 def test_the_worker_runs_as_pid_2_under_its_own_init() -> None:
@@ -76,9 +65,9 @@ def test_a_process_that_left_the_group_ends_with_the_worker() -> None:
     assert proc.returncode == 0, proc.stderr
     assert "started" in proc.stdout
     deadline = time.monotonic() + 5
-    while _alive(mark) and time.monotonic() < deadline:
+    while processes_mentioning(mark) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _alive(mark) == []
+    assert processes_mentioning(mark) == []
 
 
 def test_without_the_namespace_the_escapee_would_outlive_it() -> None:
@@ -88,9 +77,9 @@ def test_without_the_namespace_the_escapee_would_outlive_it() -> None:
             f"'import time; time.sleep(120)', '{mark}'], start_new_session=True)\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=30)
     time.sleep(0.5)
-    pids = _alive(mark)
+    found = processes_mentioning(mark)
     try:
-        assert pids
+        assert found
     finally:
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
+        for hit in found:  # "pid: command line"
+            os.kill(int(hit.split(":", 1)[0]), signal.SIGKILL)

@@ -69,7 +69,6 @@ def enter_network_namespace() -> str | None:
 
 PR_SET_PDEATHSIG = 1
 CLONE_NEWPID = 0x20000000
-_MS_PROC = 2 | 4 | 8  # nosuid, nodev, noexec
 PROC_REMOUNTED = False
 
 
@@ -110,20 +109,20 @@ def enter_pid_namespace(private_mounts: bool) -> str | None:
         os.close(status_w)
         _relay_outside(status_r)
     os.close(status_r)
-    _die_with_parent_now(libc)
+    die_with_parent(os.getppid())  # init: its parent is outside, so getppid() is 0
     libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong,
                            ctypes.c_char_p]
     global PROC_REMOUNTED
-    PROC_REMOUNTED = private_mounts and libc.mount(b"proc", b"/proc", b"proc", _MS_PROC,
-                                                   None) == 0
+    PROC_REMOUNTED = private_mounts and libc.mount(
+        b"proc", b"/proc", b"proc", _MS_NOSUID | _MS_NODEV | _MS_NOEXEC, None) == 0
     try:
         pid = os.fork()
     except OSError:
         os._exit(3)  # the outside relay reports exit 3, as for any worker failure
     if pid > 0:
         _relay_init(pid, status_w)
+    # No death signal needed here: when init dies, the kernel kills the whole namespace.
     os.close(status_w)
-    _die_with_parent_now(libc)
     return None
 
 
@@ -145,25 +144,13 @@ def _quiet_relay() -> None:
         pass
 
 
-def _wait(pid: int) -> int:
-    while True:
-        try:
-            return os.waitpid(pid, 0)[1]
-        except InterruptedError:
-            continue
-        except ChildProcessError:
-            return 0
-
-
 def _relay_init(child: int, status_w: int) -> None:
     """PID 1: reap everything; when the worker ends, hand its status out and end."""
     _quiet_relay()
     status = 0
-    while True:
+    while True:  # os.wait retries on EINTR itself (PEP 475)
         try:
             pid, st = os.wait()
-        except InterruptedError:
-            continue
         except ChildProcessError:
             break
         if pid == child:
@@ -180,7 +167,10 @@ def _relay_outside(status_r: int) -> None:
     import signal
 
     _quiet_relay()
-    _wait(-1)
+    try:
+        os.waitpid(-1, 0)  # init, the only child
+    except ChildProcessError:
+        pass
     data = b""
     while chunk := os.read(status_r, 64):
         data += chunk
@@ -197,12 +187,6 @@ def _relay_outside(status_r: int) -> None:
         os.kill(os.getpid(), sig)
         time.sleep(1)
     os._exit(os.WEXITSTATUS(status) if os.WIFEXITED(status) else 1)
-
-
-def _die_with_parent_now(libc: Any) -> None:
-    import signal
-
-    libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
 
 
 def die_with_parent(parent: int) -> str | None:
