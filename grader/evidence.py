@@ -87,6 +87,9 @@ class FrameRun:
     markers: list[MarkerData] = field(default_factory=list)
     publishes: list[Publish] = field(default_factory=list)
     logs: list[str] = field(default_factory=list)
+    # Seconds of the callback the ROS stand-in spent in its own code: "setters" (message
+    # field assignment), "publish", "point_cloud2" (the sensor_msgs_py helpers).
+    ros_seconds: dict[str, float] = field(default_factory=dict)
 
     def clouds_on(self, topic: str) -> list[PublishedCloud]:
         return [c for c in self.clouds if c.topic == topic]

@@ -66,6 +66,7 @@ class Rubric:
     timing: dict[str, Any]
     categories: list[Category]
     deductions: list[Deduction]
+    ros: str = "humble"  # the ROS 2 distro the stand-in models (ROS_DISTRO in the worker)
 
     def checks(self, public_only: bool = False) -> list[CheckSpec]:
         """Every check in rubric order (optionally only the public ones)."""
@@ -172,7 +173,18 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
         timing=dict(doc.get("timing") or {}),
         categories=categories,
         deductions=deductions,
+        ros=_ros_distro(doc, path),
     )
+
+
+ROS_DISTROS = ("humble", "jazzy")
+
+
+def _ros_distro(doc: dict, path: Path) -> str:
+    ros = str(doc.get("ros", "humble")).strip().lower()
+    if ros not in ROS_DISTROS:
+        raise RubricError(f"{path}: ros: {ros!r} is not one of {', '.join(ROS_DISTROS)}")
+    return ros
 
 
 def rubric_fingerprint(rubric: Rubric) -> str:

@@ -21,7 +21,7 @@ from grader.checks.common import (
     points_from_return,
     row_keys,
 )
-from grader.checks.timing import simulate_playback
+from grader.checks.timing import ros_time, simulate_playback
 from grader.evidence import ProbeSpec
 
 BOX_METHODS = [
@@ -440,6 +440,9 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         )
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")
+    ros_lines, res.details["ros"] = ros_time(
+        durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")))
+    lines += ros_lines
     lines.append(f"Full point at ≥ {full:.0%} processed with a flat backlog, half at ≥ {half:.0%}.")
     if not worked:
         lines.append(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -120,3 +121,48 @@ def simulate_playback(
         starts=starts,
         dropped_at=dropped,
     )
+
+
+ROS_PARTS = (("setters", "message field setters"), ("publish", "publish"),
+             ("point_cloud2", "point_cloud2 helpers"))
+FIX_SHARE = 0.2  # of the callback: from here the stand-in's own time is worth a fix line
+
+
+def ros_time(durations: list[float], ros_seconds: list[dict[str, float]],
+             distro: str) -> tuple[list[str], dict[str, Any]]:
+    """Say how much of the callback went to building and publishing messages, and the fix.
+
+    The ROS stand-in times its own field setters, ``publish`` and the ``point_cloud2``
+    helpers; under Humble, assigning a ``bytes`` value to ``msg.data`` runs a Python check of
+    every byte (about 1.5 s per 5 MB), which Jazzy skips.
+
+    Args:
+        durations: Callback seconds per timing frame.
+        ros_seconds: Per frame, the stand-in's seconds by part (``FrameRun.ros_seconds``).
+        distro: The rubric's ``ros`` (humble or jazzy).
+
+    Returns:
+        ``(lines, details)``: report lines and the medians, in seconds.
+    """
+    if not durations:
+        return [], {}
+    parts = {k: float(np.median([float(r.get(k, 0.0)) for r in ros_seconds] or [0.0]))
+             for k, _ in ROS_PARTS}
+    total = float(np.median([sum(float(r.get(k, 0.0)) for k, _ in ROS_PARTS)
+                             for r in ros_seconds] or [0.0]))
+    med = float(np.median(durations))
+    share = total / med if med > 0 else 0.0
+    # Measured times under "seconds", apart from what a regrade repeats exactly.
+    details = {"distro": distro, "seconds": {"median": round(total, 4), "share": round(share, 4),
+                                             **{k: round(v, 4) for k, v in parts.items()}}}
+    named = ", ".join(f"{label} {parts[k] * 1000:.0f} ms" for k, label in ROS_PARTS if parts[k])
+    lines = [f"Of that median callback, {total * 1000:.0f} ms ({share:.0%}) went to building and "
+             f"publishing messages in ROS 2 {distro.capitalize()}"
+             + (f" ({named})." if named else ".")]
+    if share >= FIX_SHARE and parts["setters"] >= parts["publish"] + parts["point_cloud2"]:
+        lines.append(
+            "Fix: assign an array.array('B') to msg.data (array.array('B', arr.tobytes())), or "
+            "build the cloud with point_cloud2.create_cloud from a NumPy array"
+            + (": Humble's setter checks every byte of a bytes value in Python."
+               if distro == "humble" else "."))
+    return lines, details

@@ -315,6 +315,8 @@ class Driver:
             files = [(str(p), str(p.with_suffix(".npy"))) for p in frame_files(Path(folder))]
         if task.get("max_frames") is not None:
             files = files[: int(task["max_frames"])]
+        if task.get("frames") is not None:  # a sample: these frame positions only, in order
+            files = [files[k] for k in task["frames"] if 0 <= k < len(files)]
         return files
 
     def _make_msg(self, head: dict[str, Any], npy: str) -> Any:
@@ -375,6 +377,7 @@ class Driver:
             # The node's ROS clock is wall time under `ros2 bag play` (no --clock): it moves
             # with the arrivals, i.e. 1/rate faster than the stamps; anchored at the first stamp.
             self.harness.set_time_ns(stamp0 + int(arrivals[i] * 1e9))
+            self.ros_seconds()  # what came before this callback is not its own
             ok, _, exc, wall, cpu = self.call(sub.callback, msg)
             err = None if ok else self.error(exc)
             del msg
@@ -412,7 +415,7 @@ class Driver:
             frame = {"ev": "frame", "task": task["name"], "index": i,
                      "stamp_ns": int(head["stamp_ns"]), "ok": ok, "seconds": wall,
                      "cpu_seconds": cpu, "error": err, "clouds": [], "markers": [],
-                     "publishes": []}
+                     "publishes": [], "ros_seconds": self.ros_seconds()}
             self._collect(frame)
             logs = self.drain_logs() + extra_logs
             if note:
@@ -420,6 +423,21 @@ class Driver:
                 note = ""
             frame["logs"] = logs
             self.emit(frame)
+
+    def ros_seconds(self) -> dict[str, float]:
+        """Seconds the stand-in's setters, ``publish`` and ``point_cloud2`` took since the last
+        call (``_ros_msg.SECONDS``, then cleared); the parent validates what comes back."""
+        mod = sys.modules.get("_ros_msg")
+        out: dict[str, float] = {}
+        try:
+            with self.g.harness():
+                for k, v in list(dict(mod.SECONDS).items())[:8] if mod else []:
+                    out[str(k)[:40]] = float(v)
+                if mod:
+                    mod.SECONDS.clear()
+        except Exception:  # noqa: BLE001 - the student's process may have replaced it
+            return {}
+        return out
 
     def _collect(self, frame: dict[str, Any]) -> None:
         pubs = self.harness.drain()
@@ -513,6 +531,20 @@ class Driver:
             pm = self._pipeline_module()
             if pm is not None and pm is not self.module:
                 out.append((pm, "pipeline-module function"))
+        if kind in ("module", "pipeline"):
+            out += self._helper_targets([t for t, _ in out])
+        return out
+
+    def _helper_targets(self, seen: list[Any]) -> list[tuple[Any, str]]:
+        """The sibling modules the node imports that define the skeleton's helpers."""
+        out = []
+        for name in self.job.get("helper_modules") or []:
+            mod = sys.modules.get(name)
+            if mod is None:
+                ok, mod, _, _, _ = self.call(importlib.import_module, name)
+                mod = mod if ok else None
+            if mod is not None and all(mod is not s for s in seen):
+                out.append((mod, f"module function of {name}"))
         return out
 
 
@@ -541,7 +573,7 @@ class Driver:
                 cand = getattr(target, m, None) if not isinstance(target, type(sys)) else (
                     vars(target).get(m))
                 if callable(cand):
-                    fn, how, ev["method"] = cand, where, m
+                    fn, how, ev["method"] = cand, _where(target, cand, where), m
                     break
             if fn is not None:
                 break
@@ -604,3 +636,14 @@ def _int(v: Any) -> int | None:
 def source_line(filename: str, line: int) -> str:
     """The text of one source line (for faulthandler locations)."""
     return linecache.getline(filename, line).strip()
+
+
+def _where(target: Any, fn: Any, where: str) -> str:
+    """Where a probed function was found, naming its own module when another one imported it
+    (``from .pipeline import rgb_to_hsv`` puts pipeline's function in the node's module)."""
+    if not isinstance(target, type(sys)):
+        return where
+    own = getattr(fn, "__module__", None)  # a plain function's; a str or it is not believed
+    if isinstance(own, str) and own and own != target.__name__:
+        return f"module function of {own[:200]}, imported by {target.__name__}"
+    return where

@@ -30,7 +30,7 @@ class Limits:
     """Resource limits of one submission's run."""
 
     submission_seconds: float = 600.0  # the whole job, all restarts included
-    callback_seconds: float = 20.0  # one callback / timer / probe / import / construct
+    callback_seconds: float = 120.0  # one callback / timer / probe / import / construct
     memory_mb: int = 3072  # RLIMIT_AS of the worker
     open_files: int = 256
     max_restarts: int = 3
@@ -44,6 +44,7 @@ class FrameTask:
     name: str
     frames_dir: Path
     max_frames: int | None = None
+    frames: list[int] | None = None  # a sample: feed only these frame positions, in order
     timers: bool = True  # fire the node's timers on simulated time between frames
     rate: float = 0.5  # playback rate: arrival = (stamp - first stamp) / rate
 
@@ -59,6 +60,8 @@ class SandboxJob:
     node_class: str | None = None
     pipeline_class: str | None = None
     pipeline_module: str | None = None
+    # Modules of the submission the node imports that define skeleton helpers at module level.
+    helper_modules: list[str] = field(default_factory=list)
     frame_tasks: list[FrameTask] = field(default_factory=list)
     probes: list[ProbeSpec] = field(default_factory=list)
     seed: int = 0
@@ -66,6 +69,7 @@ class SandboxJob:
     banned_modules: list[str] = field(default_factory=list)
     forbidden_paths: list[Path] = field(default_factory=list)
     drop_privileges: bool = True
+    ros: str = "humble"  # the distro the stand-in models (the worker's ROS_DISTRO)
 
 
 def frame_files(frames_dir: Path) -> list[Path]:
@@ -144,11 +148,13 @@ def job_to_json(job: SandboxJob, probes_encoded: list[dict[str, Any]], scratch: 
         "node_class": job.node_class,
         "pipeline_class": job.pipeline_class,
         "pipeline_module": job.pipeline_module,
+        "helper_modules": [str(m) for m in job.helper_modules],
         "frame_tasks": [
             {
                 "name": t.name,
                 "frames_dir": str(t.frames_dir),
                 "max_frames": t.max_frames,
+                "frames": None if t.frames is None else [int(k) for k in t.frames],
                 "timers": bool(t.timers),
                 "rate": float(t.rate),
             }

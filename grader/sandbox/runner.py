@@ -105,8 +105,9 @@ def _check_job(job: SandboxJob) -> None:
         raise SandboxError("frame task names must be unique")
 
 
-def _env(home: Path) -> dict[str, str]:
+def _env(home: Path, ros: str = "humble") -> dict[str, str]:
     env = {
+        "ROS_DISTRO": ros,  # as a sourced ROS sets it; the stand-in's setters follow it
         "PATH": os.environ.get("PATH", "/usr/bin:/bin"),
         "LANG": "C.UTF-8",
         "HOME": str(home),
@@ -167,9 +168,14 @@ class _Run:
         self.ws = Path(job.workspace).resolve()
         self.roots = [Path(r).resolve() for r in job.import_roots] or [self.ws]
         self.counts = []
+        # Per task, the original position of each frame fed (a sample feeds some of them).
+        self.picks: list[list[int]] = []
         for t in job.frame_tasks:
             n = len(frame_files(Path(t.frames_dir)))
-            self.counts.append(n if t.max_frames is None else min(n, int(t.max_frames)))
+            n = n if t.max_frames is None else min(n, int(t.max_frames))
+            pick = list(range(n)) if t.frames is None else [k for k in t.frames if 0 <= k < n]
+            self.picks.append(pick)
+            self.counts.append(len(pick))
         for t, n in zip(job.frame_tasks, self.counts):
             self.ev.recordings[t.name] = RecordingRun(name=t.name, frames_total=n)
         self.frames: dict[tuple[int, int], FrameRun] = {}
@@ -268,7 +274,7 @@ class _Run:
         self.done = False
         self.death: tuple[str | None, int | None] = (None, None)
         proc = subprocess.Popen(
-            _command(self.dir), cwd=self.dir, env=_env(self.dir), stdin=subprocess.DEVNULL,
+            _command(self.dir), cwd=self.dir, env=_env(self.dir, self.job.ros), stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
         tail = _Tail(proc.stdout)
         reader = _LineReader(events)
@@ -458,7 +464,8 @@ class _Run:
             return None
         if phase in ("frame", "timer"):
             t, i = r["task_i"], r["index"]
-            self.frames[(t, i)] = FrameRun(index=i, stamp_ns=self._stamp(t, i), ok=False,
+            self.frames[(t, i)] = FrameRun(index=self.picks[t][i], stamp_ns=self._stamp(t, i),
+                                           ok=False,
                                            seconds=time.monotonic() - r["t0"], error=err)
             self._progress(t)
         elif phase == "probe":
@@ -472,7 +479,7 @@ class _Run:
         """The recorded stamp of a frame, from the frame cache (the worker died on it)."""
         try:
             files = frame_files(Path(self.job.frame_tasks[t].frames_dir))
-            doc = json.loads(files[i].read_text("utf-8"))
+            doc = json.loads(files[self.picks[t][i]].read_text("utf-8"))
             return _int(doc.get("stamp_ns"))
         except (OSError, ValueError, IndexError, AttributeError):
             return 0
@@ -655,9 +662,13 @@ class _Run:
         i = self._index(ev.get("index"), self.counts[t])
         self._expect(("frame", t, i))
         self.running = None
-        fr = FrameRun(index=i, stamp_ns=_int(ev.get("stamp_ns")), ok=ev.get("ok") is True,
-                      seconds=_finite(ev.get("seconds")),
+        fr = FrameRun(index=self.picks[t][i], stamp_ns=_int(ev.get("stamp_ns")),
+                      ok=ev.get("ok") is True, seconds=_finite(ev.get("seconds")),
                       cpu_seconds=_finite(ev.get("cpu_seconds")))
+        ros = ev.get("ros_seconds")
+        if isinstance(ros, dict):  # the stand-in's own timing: only words in the lag output
+            fr.ros_seconds = {_s(k, 40): min(_finite(v), fr.seconds)
+                              for k, v in list(ros.items())[:8]}
         if not fr.ok:
             fr.error = self._error(ev.get("error"))
         for c in _list(ev.get("clouds"))[:100]:

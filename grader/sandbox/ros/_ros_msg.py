@@ -7,12 +7,20 @@ type-checked setters with rosidl's assertion texts (an ``int`` or ``numpy.float3
 
 The driver (not students) may hand a uint8[] field a buffer without a copy through
 :meth:`Message._adopt_buffer`; see its docstring.
+
+The distro is ``ROS_DISTRO`` (the rubric's ``ros`` key): under ``jazzy`` the setters skip
+their checks unless ``ROS_PYTHON_CHECK_FIELDS=1``, as Jazzy's generated code does. Sequence
+setters, ``publish`` and the ``point_cloud2`` helpers add their own run time to
+:data:`SECONDS`, which the driver reads and clears after every callback.
 """
 
 from __future__ import annotations
 
 import array
+import functools
 import math
+import os
+import time
 from collections import UserList, UserString
 from collections.abc import Callable, Sequence, Set
 from operator import attrgetter
@@ -32,6 +40,40 @@ _TYPECODE = {
 }
 _IDL_NAME = {"float64": "double", "float32": "float", "bool": "boolean", "byte": "octet",
              "char": "uint8"}
+
+DISTRO = os.environ.get("ROS_DISTRO", "humble")
+# Humble asserts in every setter; Jazzy's setters check only when ROS_PYTHON_CHECK_FIELDS is 1.
+_CHECK = __debug__ and (DISTRO != "jazzy" or os.environ.get("ROS_PYTHON_CHECK_FIELDS") == "1")
+
+# Seconds spent in message setters ("setters"), Publisher.publish ("publish") and the
+# sensor_msgs_py.point_cloud2 helpers ("point_cloud2") since the driver last cleared it.
+SECONDS: dict[str, float] = {}
+_depth = [0]  # nested timed calls (create_cloud setting data) count once, to the outer one
+
+
+def timed(kind: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorate a function so its run time is added to ``SECONDS[kind]`` (outermost call only).
+
+    Args:
+        kind: The :data:`SECONDS` key.
+
+    Returns:
+        The decorator.
+    """
+    def deco(fn: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            if _depth[0]:
+                return fn(*args, **kwargs)
+            _depth[0] = 1
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                SECONDS[kind] = SECONDS.get(kind, 0.0) + time.perf_counter() - t0
+                _depth[0] = 0
+        return wrapper
+    return deco
 
 
 def _is_seq(value: Any) -> bool:
@@ -98,7 +140,7 @@ def base(name: str, typ: str, bound: int = 0, default: Any = None) -> _Field:
     priv = "_" + name
 
     def fset(self: Any, value: Any) -> None:
-        if __debug__ and not ok(value):
+        if _CHECK and not ok(value):
             raise AssertionError(text)
         setattr(self, priv, value)
 
@@ -115,7 +157,7 @@ def msg(name: str, cls: type) -> _Field:
     text = f"The '{name}' field must be a sub message of type '{cls.__name__}'"
 
     def fset(self: Any, value: Any) -> None:
-        if __debug__ and not isinstance(value, cls):
+        if _CHECK and not isinstance(value, cls):
             raise AssertionError(text)
         setattr(self, priv, value)
 
@@ -136,6 +178,7 @@ def seq(name: str, elem: Any, bound: int = 0) -> _Field:
     text = f"The '{name}' field must be a set or sequence{lim} and each value {what}"
     tc = _TYPECODE.get(elem) if isinstance(elem, str) else None
 
+    @timed("setters")
     def fset(self: Any, value: Any) -> None:
         if tc is not None and isinstance(value, array.array):
             if value.typecode != tc:
@@ -144,9 +187,9 @@ def seq(name: str, elem: Any, bound: int = 0) -> _Field:
                 raise AssertionError(text)
             setattr(self, priv, value)
             return
-        # rclpy checks every element in Python even for bytes (seconds for a full-size
+        # Humble checks every element in Python even for bytes (seconds for a full-size
         # cloud); doing the same keeps a student's publishing cost what it is under ROS.
-        if __debug__ and not (_is_seq(value) and (not bound or len(value) <= bound)
+        if _CHECK and not (_is_seq(value) and (not bound or len(value) <= bound)
                               and all(ok(v) for v in value)):
             raise AssertionError(text)
         if tc is None:
@@ -175,6 +218,7 @@ def fixed(name: str, elem: Any, size: int) -> _Field:
     text = f"The '{name}' field must be a set or sequence with length {size} and each value {what}"
     dtype = _np_dtype(elem) if isinstance(elem, str) and elem in _TYPECODE else None
 
+    @timed("setters")
     def fset(self: Any, value: Any) -> None:
         if dtype is not None:
             import numpy
@@ -187,7 +231,7 @@ def fixed(name: str, elem: Any, size: int) -> _Field:
                     raise AssertionError(f"The '{name}' numpy.ndarray() must have a size of {size}")
                 setattr(self, priv, value)
                 return
-        if __debug__ and not (_is_seq(value) and len(value) == size and all(ok(v) for v in value)):
+        if _CHECK and not (_is_seq(value) and len(value) == size and all(ok(v) for v in value)):
             raise AssertionError(text)
         if dtype is not None:
             import numpy

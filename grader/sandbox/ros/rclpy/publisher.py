@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from _ros_msg import timed
+
 from rclpy import _harness
 
 
@@ -30,6 +32,7 @@ class Publisher:
     def handle(self) -> Any:
         return self
 
+    @timed("publish")
     def publish(self, msg: Any) -> None:
         """Record ``msg`` (a snapshot) as ``(topic, type_name, msg)``.
 

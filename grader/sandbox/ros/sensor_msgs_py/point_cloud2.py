@@ -9,6 +9,7 @@ from collections.abc import Iterable
 from typing import NamedTuple
 
 import numpy as np
+from _ros_msg import timed
 from numpy.lib.recfunctions import structured_to_unstructured, unstructured_to_structured
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
@@ -26,6 +27,7 @@ _DATATYPES[PointField.FLOAT64] = np.dtype(np.float64)
 DUMMY_FIELD_PREFIX = "unnamed_field"
 
 
+@timed("point_cloud2")
 def read_points(
         cloud: PointCloud2,
         field_names: list[str] | None = None,
@@ -72,6 +74,7 @@ def read_points(
     return points
 
 
+@timed("point_cloud2")
 def read_points_numpy(
         cloud: PointCloud2,
         field_names: list[str] | None = None,
@@ -91,6 +94,7 @@ def read_points_numpy(
     return structured_to_unstructured(structured_numpy_array)
 
 
+@timed("point_cloud2")
 def read_points_list(
         cloud: PointCloud2,
         field_names: list[str] | None = None,
@@ -130,6 +134,7 @@ def dtype_from_fields(fields: Iterable[PointField],
     return np.dtype(dtype_dict)
 
 
+@timed("point_cloud2")
 def create_cloud(header: Header, fields: Iterable[PointField], points: Iterable) -> PointCloud2:
     """Create a PointCloud2 from a structured or unstructured array or a list of tuples.
 
@@ -172,6 +177,7 @@ def create_cloud(header: Header, fields: Iterable[PointField], points: Iterable)
     return cloud
 
 
+@timed("point_cloud2")
 def create_cloud_xyz32(header: Header, points: Iterable) -> PointCloud2:
     """Create an x, y, z float32 cloud."""
     fields = [PointField(name="x", offset=0, datatype=PointField.FLOAT32, count=1),
