@@ -33,6 +33,8 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--rubric", default=None, help="rubric YAML (default assignment1)")
         p.add_argument("--bags", default=None, help="folder of recordings with truth sidecars")
         p.add_argument("--commit", default=None, help="grade this commit of a git checkout")
+        p.add_argument("--quick", action="store_true",
+                       help="grade on the bundled 320x180 recordings (default: 1280x720)")
         # Used by ``grader batch`` for each child run; not part of the documented interface.
         p.add_argument("--frame-cache", default=None, help=argparse.SUPPRESS)
         p.add_argument("--label", default=None, help=argparse.SUPPRESS)
@@ -42,6 +44,8 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
     elif path == ("check",):
         p.add_argument("path", nargs="?", default=".", help="your submission (default: here)")
         p.add_argument("--out", default="grader-check", help="output folder")
+        p.add_argument("--quick", action="store_true",
+                       help="grade on the bundled 320x180 recordings (default: 1280x720)")
     elif path == ("batch",):
         p.add_argument("input", help="folder of submissions or a Canvas bulk-download zip")
         p.add_argument("--out", required=True, help="output folder")
@@ -49,6 +53,8 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--timeout", type=float, default=None, help="seconds per submission")
         p.add_argument("--rubric", default=None)
         p.add_argument("--bags", default=None)
+        p.add_argument("--quick", action="store_true",
+                       help="grade on the bundled 320x180 recordings (default: 1280x720)")
         p.add_argument("--roster", default=None, help="roster CSV mapping ids to names/SIS ids")
         p.add_argument("--assignment-id", default="0", help="Canvas assignment id for grades.csv")
         p.add_argument("--assignment-name", default="Assignment 1")

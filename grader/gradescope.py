@@ -20,13 +20,18 @@ from grader.rubric import Rubric, RubricError, load_rubric
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 GLOBAL_LIMIT = 600.0  # Gradescope's default time limit for the whole run
 MARGIN = 60.0  # our own deadline comes first, so the final results.json is ours
+# Of our deadline, what the grader's own work may need at 1280x720 (decode, checks, the
+# reference's timing, the report); the student's node gets the rest, so a slow node is
+# sampled rather than cut off. Not applied to a deadline too short to split (tests).
+GRADER_RESERVE = 240.0
 HIDDEN_VISIBILITY = "after_published"
 TEST_KEYS = {"name", "number", "score", "max_score", "status", "output", "output_format",
              "tags", "visibility", "extra_data", "name_format"}
 
 SETUP_SH = """#!/usr/bin/env bash
 # Gradescope image setup (Ubuntu 22.04): Python 3.10 in a venv with the grader and its
-# dependencies from PyPI, then the full-resolution timing recording generated into the image.
+# dependencies from PyPI, then the 1280x720 recordings (and the timing recording) rendered,
+# decoded and labelled into the image's cache.
 set -euo pipefail
 SRC=/autograder/source
 export DEBIAN_FRONTEND=noninteractive
@@ -42,7 +47,8 @@ GRADER_CACHE=/autograder/cache /autograder/venv/bin/python -m grader.gradescope 
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
 # Gradescope entry point: grades /autograder/submission into /autograder/results/results.json.
-# AUTOGRADER_ROOT, GRADER_PYTHON, GRADER_CACHE and GRADER_GS_TIMEOUT override the defaults.
+# AUTOGRADER_ROOT, GRADER_PYTHON, GRADER_CACHE, GRADER_GS_TIMEOUT and GRADER_GS_QUICK (1: the
+# bundled 320x180 recordings, for tests) override the defaults.
 ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
 export GRADER_CACHE="${{GRADER_CACHE:-$ROOT/cache}}"
 PY="${{GRADER_PYTHON:-$ROOT/venv/bin/python}}"
@@ -203,17 +209,23 @@ def lock_down(root: Path) -> list[str]:
     return notes
 
 
-def prepare(rubric: Rubric, root: Path) -> None:
-    """Image setup: generate the timing recording, warm the frame cache, lock files away."""
+def prepare(rubric: Rubric, root: Path, quick: bool = False) -> None:
+    """Image setup: render the 1280x720 recordings and the timing recording, warm the frame
+    and decode caches, lock files away."""
     from types import SimpleNamespace
 
-    from grader.pipeline import recording_paths
+    from grader.pipeline import load_recording, recording_paths
+    from grader.progress import Progress
     from grader.recordings.framecache import cached_frames
     from grader.resources import cache_dir
 
     frames = cache_dir() / "frames"
-    for _name, path, _truth in recording_paths(SimpleNamespace(bags=None, rubric=rubric)):
-        cached_frames(path, frames, rubric.topic)
+    progress = Progress.for_stream(sys.stderr)
+    opts = SimpleNamespace(bags=None, rubric=rubric, quick=quick)
+    # The 1280x720 recordings (public and hidden) rendered, decoded and labelled in the image,
+    # so a run only reads them.
+    for name, path, truth in recording_paths(opts, progress):
+        load_recording(name, path, truth, rubric.topic, frames)
     name = rubric.timing.get("recording")
     if name:
         from grader.recordings.generate import ensure_full
@@ -320,7 +332,8 @@ def _write(doc: dict[str, Any], path: Path) -> None:
     tmp.replace(path)
 
 
-def run_autograder(root: Path, rubric: Rubric, timeout: float) -> dict[str, Any]:
+def run_autograder(root: Path, rubric: Rubric, timeout: float,
+                   quick: bool = False) -> dict[str, Any]:
     """Grade ``root/submission`` into ``root/results/results.json``, partial results first.
 
     A results.json with every check "not run yet" is written before grading starts and again
@@ -331,6 +344,7 @@ def run_autograder(root: Path, rubric: Rubric, timeout: float) -> dict[str, Any]
         root: The ``/autograder`` folder.
         rubric: The rubric.
         timeout: Seconds before we stop and write what we have.
+        quick: Grade on the bundled 320x180 recordings (tests), not the 1280x720 default.
 
     Returns:
         The final results document.
@@ -363,7 +377,9 @@ def run_autograder(root: Path, rubric: Rubric, timeout: float) -> dict[str, Any]
         raise _Deadline()
 
     opts = GradeOptions(submission=root / "submission", out=root / "results" / "grader",
-                        rubric=rubric, on_check=on_check, label="submission")
+                        rubric=rubric, on_check=on_check, label="submission", quick=quick,
+                        submission_seconds=timeout - GRADER_RESERVE
+                        if timeout > 2 * GRADER_RESERVE else None)
     old = signal.signal(signal.SIGALRM, alarm)
     signal.setitimer(signal.ITIMER_REAL, max(1.0, timeout))
     try:
@@ -398,12 +414,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"grader gradescope: {exc}", file=sys.stderr)
         return EXIT_USAGE
     root = Path(args.root)
+    quick = os.environ.get("GRADER_GS_QUICK") == "1"
     if args.action == "prepare":
-        prepare(rubric, root)
+        prepare(rubric, root, quick)
         return EXIT_OK
     env = os.environ.get("GRADER_GS_TIMEOUT")
     timeout = args.timeout or (float(env) if env else GLOBAL_LIMIT - MARGIN)
-    run_autograder(root, rubric, timeout)
+    run_autograder(root, rubric, timeout, quick)
     # Exit 0 whenever results.json was written (a grader fault is said inside it), so
     # Gradescope shows our explanation rather than a generic autograder failure.
     return EXIT_OK

@@ -9,15 +9,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
-from grader.sandbox.protocol import SETUP_NOTES
+from grader.sampling import BUDGET_SHARE, TIMING_SHARE
+from grader.sandbox.protocol import SETUP_NOTES, frame_files
 
 if TYPE_CHECKING:
     from grader.progress import Progress
     from grader.run import GradeOptions
+    from grader.sampling import SamplePlan
 
 SOURCE_CAP = 400_000  # characters of student source kept for the report
 
@@ -36,13 +40,24 @@ def _frame_root(opts: GradeOptions) -> Path:
     return root
 
 
-def recording_paths(opts: GradeOptions) -> list[tuple[str, Path, Path | None]]:
+def recording_paths(opts: GradeOptions, progress: Progress | None = None,
+                    ) -> list[tuple[str, Path, Path | None]]:
     """The recordings to grade on: ``(name, path, truth_path)``.
 
-    ``--bags DIR`` takes every recording in DIR that has truth; otherwise the rubric's list
-    from the bundled recordings.
+    ``--bags DIR`` takes every recording in DIR that has truth. Otherwise the rubric's list:
+    by default the 1280x720 copies, rendered into the cache on first use; with ``--quick``
+    the bundled 320x180 ones. A name with no synthetic scene falls back to the bundled copy.
+
+    Args:
+        opts: The options.
+        progress: Shows the rendering of a recording not in the cache yet.
+
+    Returns:
+        The recordings, in rubric order.
     """
     from grader.recordings.catalog import find_recordings
+    from grader.recordings.generate import ensure_full, is_full_current
+    from grader.recordings.scenes import SPECS
 
     if opts.bags is not None:
         found = find_recordings(opts.bags)
@@ -50,7 +65,12 @@ def recording_paths(opts: GradeOptions) -> list[tuple[str, Path, Path | None]]:
     by_name = {r.name: r for r in find_recordings(recordings_dir())}
     out = []
     for name in opts.rubric.recordings:
-        if name in by_name:
+        if not opts.quick and name in SPECS:
+            if progress is not None and not is_full_current(name):
+                progress.step("render", f"{name} at 1280x720 (first use; later runs reuse it)")
+            path = ensure_full(name, progress=progress.frame if progress else None)
+            out.append((name, path, path.parent / f"{name}.truth.json"))
+        elif name in by_name:
             r = by_name[name]
             out.append((r.name, r.path, r.truth_path))
     return out
@@ -118,6 +138,7 @@ class Pipeline:
         self.intake_error: str | None = None
         self.notes: list[str] = []
         self.checks: list[CheckResult] = []
+        self.sampling: SamplePlan | None = None
 
     # -- steps -------------------------------------------------------------------------------
 
@@ -179,7 +200,7 @@ class Pipeline:
     def load_recordings(self) -> None:
         t0 = time.monotonic()
         root = _frame_root(self.opts)
-        for name, path, truth_path in recording_paths(self.opts):
+        for name, path, truth_path in recording_paths(self.opts, self.progress):
             self.progress.step("decode", name)
             self.recordings[name] = load_recording(name, path, truth_path, self.rubric.topic, root,
                                                    progress=self.progress.frame)
@@ -223,9 +244,11 @@ class Pipeline:
         from grader.sandbox.runner import Limits
 
         lim = self.rubric.limits
+        budget = float(lim.get("submission_seconds", 600))
+        cap = getattr(self.opts, "submission_seconds", None)
         return Limits(
-            submission_seconds=float(lim.get("submission_seconds", 600)),
-            callback_seconds=float(lim.get("callback_seconds", 20)),
+            submission_seconds=budget if cap is None else min(budget, float(cap)),
+            callback_seconds=float(lim.get("callback_seconds", 120)),
             memory_mb=int(lim.get("memory_mb", 3072)),
             open_files=int(lim.get("open_files", 256)),
             max_restarts=int(lim.get("max_restarts", 3)),
@@ -259,14 +282,12 @@ class Pipeline:
                 specs.extend(build(seed))
         return specs
 
-    def run_student(self, timing_dir: Path | None) -> None:
-        from grader.sandbox.runner import SandboxJob, run_job
+    def _job(self, tasks: list, probes: list[ProbeSpec], limits) -> Any:
+        from grader.sandbox.runner import SandboxJob
         from grader.scan.rules import banned_modules
 
-        t0 = time.monotonic()
         loc = self.located
-        banned = banned_modules(self.rubric.scan_rules)
-        job = SandboxJob(
+        return SandboxJob(
             workspace=self.workspace.root,
             module_file=loc.graded_file,
             module_name=loc.module_name,
@@ -274,15 +295,63 @@ class Pipeline:
             node_class=loc.node_class,
             pipeline_class=loc.pipeline_class,
             pipeline_module=getattr(loc, "pipeline_module", None),
-            frame_tasks=self._frame_tasks(timing_dir),
-            probes=self.probes(),
+            helper_modules=[m for m, _, _ in getattr(loc, "helper_modules", [])],
+            frame_tasks=tasks,
+            probes=probes,
             seed=self.rubric.seed,
-            limits=self._limits(),
-            banned_modules=list(banned),
+            limits=limits,
+            banned_modules=list(banned_modules(self.rubric.scan_rules)),
             forbidden_paths=self._forbidden(),
+            ros=self.rubric.ros,
         )
-        self.progress.step("run", f"{loc.graded_file} on {len(job.frame_tasks)} recordings")
-        self.evidence = run_job(job, progress=self.progress.frame)
+
+    def run_student(self, timing_dir: Path | None) -> None:
+        """Run the node: the timing frames first, then the recordings (a sample if too slow).
+
+        The timing run measures the node's speed; from it :func:`grader.sampling.plan_sample`
+        decides whether every frame of the recordings fits in what is left of the
+        submission's budget, or which even sample does.
+        """
+        import dataclasses
+
+        from grader.sampling import plan_sample
+        from grader.sandbox.runner import run_job
+
+        t0 = time.monotonic()
+        limits = self._limits()
+        tasks = self._frame_tasks(timing_dir, include_recordings=False)
+        timing_ev = None
+        if tasks:
+            self.progress.step("run", f"{self.located.graded_file} on the timing frames")
+            # Capped, so a node too slow even for the timing frames leaves time for a sample.
+            capped = dataclasses.replace(
+                limits, submission_seconds=TIMING_SHARE * limits.submission_seconds)
+            timing_ev = run_job(self._job(tasks, [], capped), progress=self.progress.frame)
+        rec_tasks = self._frame_tasks(None)
+        if timing_ev is not None and not (timing_ev.imported and timing_ev.constructed):
+            # Import and construction would fail the same way again (and a hang twice).
+            self.evidence = _never_started(timing_ev, rec_tasks, self.probes())
+            self._timed("student", t0)
+            return
+        left = limits.submission_seconds - (time.monotonic() - t0)
+        timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
+        if timing_rec is not None and timing_rec.frames:
+            per_frame = float(np.median([f.seconds for f in timing_rec.frames]))
+            counts = {t.name: len(self.recordings[t.name].truth.frames) for t in rec_tasks}
+            # A smaller frame is assumed to cost what a timing frame did (much of a node's
+            # work is per voxel, not per point): a --quick grade may then judge a sample where
+            # every frame would have fitted, which never costs points; a bigger one scales.
+            scale = {t.name: max(1.0, _points(t.frames_dir) / max(1, _points(timing_dir)))
+                     for t in rec_tasks}
+            self.sampling = plan_sample(per_frame, counts, scale, BUDGET_SHARE * left)
+            for t in rec_tasks:
+                t.frames = self.sampling.frames.get(t.name)
+        rest = dataclasses.replace(limits, submission_seconds=max(1.0, left))
+        self.progress.step("run", f"{self.located.graded_file} on {len(rec_tasks)} recordings"
+                           + (f" (every {self.sampling.stride}th frame)"
+                              if self.sampling and self.sampling.sampled else ""))
+        ev = run_job(self._job(rec_tasks, self.probes(), rest), progress=self.progress.frame)
+        self.evidence = _merge_timing(ev, timing_ev, self.timing_name)
         self._timed("student", t0)
 
     def run_reference(self, timing_dir: Path | None) -> None:
@@ -312,10 +381,25 @@ class Pipeline:
             limits=self._limits(),
             banned_modules=[],
             forbidden_paths=self._forbidden(),
+            ros=self.rubric.ros,
         )
         self.progress.step("reference", "timing the reference on the same frames")
         self.reference_evidence = run_job(job)
         self._timed("reference", t0)
+
+    def graded_truths(self) -> dict[str, RecordingTruth]:
+        """The recordings' truth as judged: only the frames run when the node was sampled."""
+        import dataclasses
+
+        out = {}
+        for name, rec in self.recordings.items():
+            picks = self.sampling.frames.get(name) if self.sampling else None
+            rt = rec.truth
+            if picks is not None:
+                rt = dataclasses.replace(rt, frames=[rt.frames[k] for k in picks
+                                                     if 0 <= k < len(rt.frames)])
+            out[name] = rt
+        return out
 
     def run_checks(self) -> list[CheckResult]:
         t0 = time.monotonic()
@@ -324,14 +408,14 @@ class Pipeline:
             ref_timing = self.reference_evidence.recordings.get(self.timing_name)
         ctx = CheckContext(
             run=self.evidence or RunEvidence(),
-            truths={n: r.truth for n, r in self.recordings.items()},
+            truths=self.graded_truths(),
             scan=self.scan_report,
             reference_timing=ref_timing,
             timing_recording=self.timing_name,
             timing_stamps=self.timing_stamps,
             public_only=self.opts.public_only,
             seed=self.rubric.seed,
-            timing_params=dict(self.rubric.timing),
+            timing_params={**self.rubric.timing, "ros": self.rubric.ros},
         )
         results = []
         for spec in self.rubric.checks(self.opts.public_only):
@@ -464,13 +548,14 @@ class Pipeline:
                 "module_name": self.located.module_name,
                 "node_class": self.located.node_class,
                 "pipeline_class": self.located.pipeline_class,
+                "helper_modules": [{"module": m, "file": f, "functions": fs}
+                                   for m, f, fs in self.located.helper_modules],
                 "reason": self.located.reason,
                 "candidates": self.located.candidates,
             }
-        meta["recordings"] = {
-            n: {"path": r.truth.path, "frames": len(r.truth.frames)}
-            for n, r in self.recordings.items()
-        }
+        meta["recordings"] = {n: self._recording_meta(n, r) for n, r in self.recordings.items()}
+        if self.sampling is not None:
+            meta["sampling"] = self.sampling.to_dict()
         if self.evidence is not None:
             meta["isolation"] = [
                 {"what": g.what, "detail": g.detail}
@@ -485,12 +570,25 @@ class Pipeline:
             }
         return meta
 
+    def _recording_meta(self, name: str, rec: GradedRecording) -> dict[str, Any]:
+        frames = rec.truth.frames
+        cloud = frames[0].cloud if frames else None
+        out: dict[str, Any] = {"path": rec.truth.path, "frames": len(frames),
+                               "width": cloud.width if cloud is not None else 0,
+                               "height": cloud.height if cloud is not None else 0}
+        picks = self.sampling.frames.get(name) if self.sampling else None
+        if picks is not None:
+            out["frames_run"] = [frames[k].index for k in picks if 0 <= k < len(frames)]
+        return out
+
     def report_context(self) -> dict[str, Any]:
         """What the HTML report needs beyond results.json (never written to disk as such)."""
         return {
             "evidence": self.evidence,
             "reference_evidence": self.reference_evidence,
-            "truths": {n: r.truth for n, r in self.recordings.items()},
+            "truths": self.graded_truths(),
+            "sampling": ({**self.sampling.to_dict(), "reason": self.sampling.reason()}
+                         if self.sampling else None),
             "checks": self.checks,
             "scan": self.scan_report,
             "sources": self.sources,
@@ -500,6 +598,50 @@ class Pipeline:
             "public_only": self.opts.public_only,
             "rubric": self.rubric,
         }
+
+
+def _points(frames_dir: Path | None) -> int:
+    """Points per frame of a frame-cache folder (its first header), 0 if unreadable."""
+    if frames_dir is None:
+        return 0
+    heads = sorted(Path(frames_dir).glob("[0-9]*.json"))[:1]
+    try:
+        head = json.loads(heads[0].read_text("utf-8"))
+        return int(head["height"]) * int(head["width"])
+    except (IndexError, OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def _never_started(ev: RunEvidence, tasks: list, probes: list[ProbeSpec]) -> RunEvidence:
+    """The timing run's evidence, with the recordings and probes marked not run as the
+    sandbox marks them when the node cannot be imported or constructed."""
+    from grader.evidence import ProbeResult, RecordingRun, StudentError
+
+    err = ev.import_error if not ev.imported else ev.construct_error
+    what = "the import failed" if not ev.imported else "the node's construction failed"
+    why = StudentError("not-run", f"not run: {what} ({err.message if err else 'no error'})")
+    for t in tasks:
+        n = len(t.frames) if t.frames is not None else len(frame_files(Path(t.frames_dir)))
+        ev.recordings[t.name] = RecordingRun(name=t.name, frames_total=n, stopped=why)
+    for p in probes:
+        ev.probes[p.name] = ProbeResult(name=p.name, method="", ok=False, error=why,
+                                        note="not run")
+    return ev
+
+
+def _merge_timing(ev: RunEvidence, timing: RunEvidence | None, name: str | None) -> RunEvidence:
+    """The recordings' evidence with the timing run's recording, guards and restarts added."""
+    if timing is None or not name or name not in timing.recordings:
+        return ev
+    ev.recordings[name] = timing.recordings[name]
+    seen = {(g.what, g.detail, g.file, g.line) for g in ev.guards}
+    ev.guards = [g for g in timing.guards if (g.what, g.detail, g.file, g.line) not in seen] + \
+        list(ev.guards)
+    ev.restarts += timing.restarts
+    ev.wall_seconds += timing.wall_seconds
+    if timing.stdout_tail:
+        ev.stdout_tail = (timing.stdout_tail + "\n--- the recordings ---\n" + ev.stdout_tail)[-65536:]
+    return ev
 
 
 def _zero(rubric, public_only: bool, why: str) -> list[CheckResult]:

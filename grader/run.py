@@ -35,6 +35,7 @@ class GradeOptions:
     out: Path
     rubric: Rubric
     bags: Path | None = None
+    quick: bool = False  # the bundled 320x180 recordings instead of the 1280x720 default
     commit: str | None = None
     public_only: bool = False  # self-check: public checks, no reference
     use_reference: bool = True  # time the reference beside the student
@@ -43,6 +44,8 @@ class GradeOptions:
     progress: Progress | None = None
     label: str | None = None  # the submission's display name
     on_check: Any = None  # called with each CheckResult as it is scored (partial output)
+    # Caps the rubric's limits.submission_seconds (Gradescope: a share of its own deadline).
+    submission_seconds: float | None = None
 
 
 @dataclass
@@ -136,7 +139,7 @@ def _render_report(graded: Graded, opts: GradeOptions) -> None:
 
 
 def cli_run(args: argparse.Namespace) -> int:
-    """``grader run SUBMISSION [--out DIR] [--rubric FILE] [--bags DIR] [--commit REV]``."""
+    """``grader run SUBMISSION [--out DIR] [--rubric FILE] [--bags DIR] [--quick] [--commit REV]``."""
     src = Path(args.submission)
     if not src.exists():
         print(f"grader run: {src}: no such file or folder", file=sys.stderr)
@@ -160,6 +163,7 @@ def cli_run(args: argparse.Namespace) -> int:
         out=Path(args.out),
         rubric=rubric,
         bags=Path(args.bags) if args.bags else None,
+        quick=bool(getattr(args, "quick", False)),
         commit=args.commit,
         public_only=bool(getattr(args, "public_only", False)),
         use_reference=not getattr(args, "no_reference", False),

@@ -127,8 +127,16 @@ def print_check_summary(results: dict[str, Any], rubric: Rubric, stream: TextIO)
         w(f"\nDeduction: {d.get('points', 0):g} — {d.get('reason', '')}\n")
 
 
+def _resolution(extra: dict[str, Any]) -> str:
+    """``1280x720`` (or each size graded) from results.json's recordings."""
+    sizes = sorted({f"{r.get('width')}x{r.get('height')}"
+                    for r in (extra.get("recordings") or {}).values()})
+    return ", ".join(sizes) or "no resolution"
+
+
 def cli_check(args: argparse.Namespace) -> int:
-    """``grader check [PATH] [--out DIR]``: the public checks on the bundled recordings."""
+    """``grader check [PATH] [--out DIR] [--quick]``: the public checks on the public
+    recordings (1280x720; the bundled 320x180 copies with ``--quick``)."""
     from grader.run import GradeOptions, grade
 
     src = Path(args.path)
@@ -142,7 +150,7 @@ def cli_check(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     out = Path(args.out)
     opts = GradeOptions(submission=src, out=out, rubric=rubric, public_only=True,
-                        label=src.resolve().name)
+                        quick=bool(getattr(args, "quick", False)), label=src.resolve().name)
     try:
         graded = grade(opts)
     except GraderError as exc:
@@ -164,7 +172,7 @@ def cli_check(args: argparse.Namespace) -> int:
     nrec = len(extra.get("recordings") or {})
     stream.write(
         f"\nPublic checks: {res.get('score', 0):g} of {public_total:g} points, on {nrec} "
-        "bundled recording(s).\nThis is a self-check, not your grade: the real grade runs more "
+        f"public recording(s) at {_resolution(extra)}.\nThis is a self-check, not your grade: the real grade runs more "
         "checks, on more recordings, with the reference's timing.\n"
     )
     report = out / "report.html"

@@ -16,13 +16,21 @@ questions: assignment1/questions.yaml
 
 limits:
   submission_seconds: 600     # wall time for the whole submission
-  callback_seconds: 20        # wall time for one callback or one method probe
+  # A hang detector, not a speed limit (the lag check charges slowness, once): one callback
+  # or method probe is killed after this long. 120 s is 12x a slow-but-correct node's 10 s on
+  # a 1280x720 frame (normals in a Python loop), and short enough that a node that hangs on
+  # every frame still has its restarts and its methods' probes inside submission_seconds.
+  callback_seconds: 120
   memory_mb: 3072             # address space of the worker
   open_files: 256
   max_restarts: 3             # worker restarts after a hang or crash before the rest is skipped
   output_mb: 256              # published data kept per frame
 
 seed: 20261212
+# The ROS 2 distro the worker's stand-in models: humble (the course's) or jazzy. Humble's
+# generated setters check every byte of a `bytes` value assigned to an array field (seconds for
+# a full-size cloud); Jazzy's skip every field check unless ROS_PYTHON_CHECK_FIELDS=1.
+ros: humble
 
 timing:
   recording: rgbd_bag_1       # full-resolution copy, generated deterministically into the cache

@@ -43,7 +43,7 @@ SUMMARY_HEADER = (
 
 def batch(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "grader.cli", "batch", *args],
+        [sys.executable, "-m", "grader.cli", "batch", *args, "--quick"],
         capture_output=True, text=True, timeout=timeout,
     )
 
@@ -286,7 +286,7 @@ def test_interrupted_batch_picks_up_where_it_stopped(tmp_path: Path) -> None:
     rubric = small_rubric(tmp_path / "small.yaml")
     out = tmp_path / "out"
     args = [sys.executable, "-m", "grader.cli", "batch", str(dl), "--out", str(out),
-            "--rubric", str(rubric), "--jobs", "1", "--no-similarity"]
+            "--rubric", str(rubric), "--jobs", "1", "--no-similarity", "--quick"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     manifest = out / ".batch" / "manifest.json"
     deadline = time.monotonic() + 120

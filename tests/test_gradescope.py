@@ -97,7 +97,8 @@ def autograder(tmp_path_factory: pytest.TempPathFactory) -> dict:
     # What setup.sh does last: warm the frame cache and lock the grader's files away.
     subprocess.run([str(venv / "bin" / "python"), "-m", "grader.gradescope", "prepare", "--root",
                     str(root), "--rubric", str(src / "rubric" / "small.yaml")], cwd=root,
-                   env=dict(os.environ, GRADER_CACHE=str(root / "cache")), check=True, timeout=300)
+                   env=dict(os.environ, GRADER_CACHE=str(root / "cache"), GRADER_GS_QUICK="1"),
+                   check=True, timeout=300)
     assert list((root / "cache" / "frames").iterdir())
     yield {"zip": zpath, "root": root, "site": Path(site)}
     shutil.rmtree(root, ignore_errors=True)
@@ -110,7 +111,7 @@ def run(ag: dict, code: str, timeout: float | None = None, wait: bool = True):
     (root / "submission").mkdir()
     (root / "submission" / "cylinder_node.py").write_text(code, "utf-8")
     env = dict(os.environ, AUTOGRADER_ROOT=str(root), GRADER_PYTHON=str(root / "venv/bin/python"),
-               GRADER_CACHE=str(root / "cache"))
+               GRADER_CACHE=str(root / "cache"), GRADER_GS_QUICK="1")
     if timeout:
         env["GRADER_GS_TIMEOUT"] = str(timeout)
     cmd = ["bash", str(root / "source" / "run_autograder")]

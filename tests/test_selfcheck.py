@@ -35,7 +35,7 @@ def check(cwd: Path, *args: str, data: Path | None = None) -> subprocess.Complet
     env = dict(os.environ)
     if data is not None:
         env["GRADER_DATA"] = str(data)
-    return subprocess.run([sys.executable, "-m", "grader.cli", "check", *args], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "grader.cli", "check", *args, "--quick"], cwd=cwd,
                           env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -61,7 +61,7 @@ def test_self_check_of_the_skeleton(skeleton_check: dict) -> None:
     assert "[FAIL] Box filter (0/1)" in text
     assert "Hint: keep the points with box_min" in text
     assert "the real grade runs more checks" in text
-    assert "on 1 bundled recording(s)" in text
+    assert "on 1 public recording(s) at 320x180" in text
     doc = json.loads((out / "results.json").read_text("utf-8"))
     assert doc["extra_data"]["grader_fault"] is False
     # Hidden: no hidden check, no hidden recording, in the output or the results.

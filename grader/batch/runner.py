@@ -53,6 +53,7 @@ class BatchOptions:
     jobs: int = 2
     timeout: float | None = None
     bags: Path | None = None
+    quick: bool = False  # the bundled 320x180 recordings instead of the 1280x720 default
     roster: Path | None = None
     assignment_id: str = "0"
     assignment_name: str = "Assignment 1"
@@ -253,7 +254,7 @@ def prewarm_frames(opts: BatchOptions, root: Path) -> list[str]:
     from grader.recordings.framecache import cached_frames
 
     notes = []
-    ns = SimpleNamespace(bags=opts.bags, rubric=opts.rubric)
+    ns = SimpleNamespace(bags=opts.bags, rubric=opts.rubric, quick=opts.quick)
     for name, path, _truth in recording_paths(ns):
         try:
             cached_frames(path, root, opts.rubric.topic)
@@ -276,6 +277,8 @@ def _command(opts: BatchOptions, job: Job, frames: Path, forbid: list[Path]) -> 
            "--label", job.sub.key]
     if opts.bags:
         cmd += ["--bags", str(opts.bags)]
+    if opts.quick:
+        cmd.append("--quick")
     for p in forbid:
         cmd += ["--forbid", str(p)]
     return cmd
@@ -346,6 +349,8 @@ def run_batch(opts: BatchOptions) -> BatchResult:
         raise BatchError(f"{opts.input}: no submissions found")
     fp = rubric_fingerprint(opts.rubric)
     options = {"bags": str(opts.bags.resolve()) if opts.bags else None}
+    if opts.quick:  # only when set, so a manifest from before --quick existed still matches
+        options["quick"] = True
     manifest = Manifest(out / ".batch" / "manifest.json")
     limit = float(opts.timeout or default_timeout(opts.rubric))
     jobs: list[Job] = []
@@ -471,6 +476,7 @@ def cli_batch(args: argparse.Namespace) -> int:
     opts = BatchOptions(
         input=src, out=Path(args.out), rubric=rubric, jobs=args.jobs, timeout=args.timeout,
         bags=Path(args.bags) if args.bags else None,
+        quick=bool(getattr(args, "quick", False)),
         roster=Path(args.roster) if args.roster else None,
         assignment_id=str(args.assignment_id), assignment_name=str(args.assignment_name),
         similarity=not args.no_similarity,

@@ -31,6 +31,10 @@ class Located:
         pipeline_class: Name of the pipeline class, or None (module-level functions instead).
         pipeline_file: Relative path of the file defining the pipeline, or None.
         pipeline_functions: Module-level pipeline functions of ``pipeline_file`` (if no class).
+        pipeline_module: Dotted import name of ``pipeline_file``, or None.
+        helper_modules: ``(module, file, functions)`` of each module of the submission the
+            node imports that defines skeleton helpers (``rgb_to_hsv``, ...) at module level:
+            the probes look for the helpers there too (``pipeline.py`` beside the node).
         candidates: One dict per relevant file: ``file``, ``module``, ``kind``, ``classes``,
             ``functions``, ``chosen``, ``why``, ``problems``.
         reason: One sentence saying why ``graded_file`` was chosen.
@@ -44,6 +48,8 @@ class Located:
     pipeline_class: str | None = None
     pipeline_file: str | None = None
     pipeline_functions: list[str] = field(default_factory=list)
+    pipeline_module: str | None = None
+    helper_modules: list[tuple[str, str, list[str]]] = field(default_factory=list)
     candidates: list[dict] = field(default_factory=list)
     reason: str = ""
     nothing_gradable: str | None = None
@@ -109,6 +115,10 @@ def locate(ws: Workspace) -> Located:
         out.node_class = (chosen.nodes or chosen.weak_nodes)[0]
         out.reason = _reason(chosen, ranked, has_pipeline, entry_modules, weak)
         _pick_pipeline(out, chosen, mods, by_module)
+        by_path = {m.path: m for m in mods}
+        if out.pipeline_file in by_path and out.pipeline_file != chosen.path:
+            out.pipeline_module = by_path[out.pipeline_file].module
+        out.helper_modules = _helper_modules(chosen, by_module)
         out.import_roots = _import_roots(ws, pkg_dirs, chosen.path)
     else:
         out.import_roots = _import_roots(ws, pkg_dirs, None)
@@ -389,6 +399,19 @@ def _pick_pipeline(out: Located, chosen: _Module, mods: list[_Module],
     others = sorted((m for m in mods if m.pipelines), key=lambda m: (len(m.path), m.path))
     if others:
         out.pipeline_file, out.pipeline_class = others[0].path, others[0].pipelines[0]
+
+
+def _helper_modules(chosen: _Module, by_module: dict[str, _Module],
+                    ) -> list[tuple[str, str, list[str]]]:
+    """Modules of the submission the node imports (``from .pipeline import X``, ``from . import
+    pipeline``, ``import pkg.pipeline``) that define skeleton helpers at module level."""
+    out = []
+    for name in sorted(chosen.imported_modules):
+        m = by_module.get(name)
+        if m is not None and m is not chosen and m.functions and all(
+                m.module != o[0] for o in out):
+            out.append((m.module, m.path, list(m.functions)))
+    return out
 
 
 def _reason(chosen: _Module, ranked: list[_Module], has_pipeline, entry_modules: set[str],

@@ -21,7 +21,7 @@ from grader.resources import cache_dir, recordings_dir
 
 if TYPE_CHECKING:
     import argparse
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
 
     from grader.recordings.model import CloudMessage
 
@@ -47,7 +47,8 @@ def _size(path: Path) -> int:
 
 
 def write_recording(
-    folder: Path, name: str, seed: int, full: bool, frames: int | None = None
+    folder: Path, name: str, seed: int, full: bool, frames: int | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> Path:
     """Render and write one recording as ``folder/NAME/`` plus ``folder/NAME.truth.json``.
 
@@ -60,6 +61,7 @@ def write_recording(
         seed: The seed.
         full: 1280x720 and the full frame count instead of the bundled copy.
         frames: Write only the first ``frames`` frames (default: the recording's count).
+        progress: Called as ``progress(task, done, total)`` after each frame is rendered.
 
     Returns:
         The recording folder.
@@ -83,6 +85,8 @@ def write_recording(
             frame = render(scene, pose, i, seed).decimated(k)
             truth_frames.append(frame.truth)
             shape.append((frame.width, frame.height))
+            if progress is not None:
+                progress(f"render {name}", i + 1, n)
             yield frame.message(index=i)
 
     t0 = time.perf_counter()
@@ -155,7 +159,8 @@ def _current(folder: Path, name: str, seed: int) -> bool:
     )
 
 
-def _install(dest: Path, name: str, seed: int, *, force: bool = False) -> Path:
+def _install(dest: Path, name: str, seed: int, *, force: bool = False,
+             progress: Callable[[str, int, int], None] | None = None) -> Path:
     """Render a full-resolution recording privately, then rename it into ``dest``.
 
     Renaming a finished folder is atomic, so a reader never sees half a recording. When
@@ -167,7 +172,7 @@ def _install(dest: Path, name: str, seed: int, *, force: bool = False) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=dest))
     target = dest / name
     try:
-        write_recording(tmp, name, seed, full=True)
+        write_recording(tmp, name, seed, full=True, progress=progress)
         if not force and _current(dest, name, seed):
             return target  # another process finished first
         try:
@@ -194,7 +199,8 @@ def _install(dest: Path, name: str, seed: int, *, force: bool = False) -> Path:
     return target
 
 
-def ensure_full(name: str, seed: int = DEFAULT_SEED) -> Path:
+def ensure_full(name: str, seed: int = DEFAULT_SEED,
+                progress: Callable[[str, int, int], None] | None = None) -> Path:
     """Return the full-resolution recording ``name`` in the cache, generating it if missing.
 
     It lives in ``cache_dir()/full`` (``full/seed-N`` for another seed) with
@@ -204,6 +210,7 @@ def ensure_full(name: str, seed: int = DEFAULT_SEED) -> Path:
     Args:
         name: One of :data:`grader.recordings.scenes.SPECS`.
         seed: The seed.
+        progress: Called as ``progress(task, done, total)`` per frame while rendering.
 
     Returns:
         The rosbag2 folder.
@@ -216,7 +223,20 @@ def ensure_full(name: str, seed: int = DEFAULT_SEED) -> Path:
     dest = _full_dir(seed)
     if _current(dest, name, seed):
         return dest / name
-    return _install(dest, name, seed)
+    return _install(dest, name, seed, progress=progress)
+
+
+def is_full_current(name: str, seed: int = DEFAULT_SEED) -> bool:
+    """Whether the full-resolution copy of ``name`` is in the cache already (no render needed).
+
+    Args:
+        name: A recording name.
+        seed: The seed.
+
+    Returns:
+        True when :func:`ensure_full` would return without rendering.
+    """
+    return name in SPECS and _current(_full_dir(seed), name, seed)
 
 
 def cli_make(args: argparse.Namespace) -> int:
