@@ -63,6 +63,14 @@ variants:
       second, which keeps up with one cloud a second, so the lag point is deserved (measured, not
       assumed).
     output: {lag: ["processes 100% of the clouds"]}
+  slow_dense_normals:
+    why: >
+      Slow but correct: one SVD per box-filtered point in a Python loop, about 10 s a 1280x720
+      timing frame on an idle machine. Slowness is charged once, by the lag check: when its
+      speed on the timing frames says every frame would not fit in the budget, it runs an even
+      sample, and its planes, cylinders, labels and ROS output keep their points.
+    scores: {lag: 0}
+    output: {lag: [backlog grows]}
   bug_wallclock_throttle:
     why: >
       Skips clouds less than 0.75 s after the last one on time.time(). At 0.5x the bags deliver one
