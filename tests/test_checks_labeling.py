@@ -376,3 +376,33 @@ def test_washed_out_marker_colour_is_reviewed_but_a_clear_wrong_label_is_not() -
     )
     res = color_labels(ctx, LABEL_PARAMS)
     assert res.score == 0.0 and not res.review
+
+
+@pytest.mark.parametrize("grey", [(0.5, 0.5, 0.5, 1.0), (1.0, 1.0, 1.0, 1.0), (0.0, 0.0, 0.0, 1.0)])
+def test_grey_white_or_black_marker_is_a_confident_no_colour(grey) -> None:
+    # A node that does not attempt pink gives the pink cylinder a neutral marker and no text:
+    # it is not pink, and there is nothing for a TA to decide.
+    label, how, confident = color_of_rgb(grey[:3])
+    assert label is None and confident and "names no colour" in how
+    assert read_label(cylinder_marker(0.3, 1.3, color=grey), [])[3] is False
+
+    def lab(i, c):
+        return [cylinder_marker(c.center[0], c.center[2], mid=i,
+                                color=grey if c.color == "pink" else COLORS[c.color])]
+
+    ctx = _label_frames(lab, cyls=(("red", -0.3, 1.0), ("pink", 0.3, 1.3)), n=4)
+    res = pink(ctx, PINK_PARAMS)
+    assert res.score == 0.0 and not res.review, res.review
+    res = color_labels(ctx, LABEL_PARAMS)
+    assert not res.review, res.review
+    assert res.score == pytest.approx(2.0)  # the pink cylinder is the bonus's to judge
+
+
+def test_grey_marker_with_a_doubtful_text_is_still_reviewed() -> None:
+    # The marker's colour names nothing, but its text names two colours: a TA decides.
+    m = cylinder_marker(0.3, 1.3, color=(0.5, 0.5, 0.5, 1.0), text="red or blue")
+    label, source, note, ambiguous = read_label(m, [])
+    assert (label, source, ambiguous) == (None, "none", True)
+    assert "names blue, red" in note
+    plain = cylinder_marker(0.3, 1.3, color=(0.5, 0.5, 0.5, 1.0), text="cyl_3")
+    assert read_label(plain, [])[3] is False

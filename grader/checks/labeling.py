@@ -17,12 +17,14 @@ from grader.evidence import ProbeResult, ProbeSpec
 CATEGORY = "semantic_labeling"
 HSV_METHODS = ["rgb_to_hsv", "rgb2hsv", "convert_rgb_to_hsv", "to_hsv", "hsv"]
 # Probe names, in the order they are preferred when several agree equally.
-HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX = (
+HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX, HSV_MATRIX_255 = (
     "rgb_to_hsv",
     "rgb_to_hsv_module",
     "rgb_to_hsv_arrays",
     "rgb_to_hsv_matrix",
+    "rgb_to_hsv_matrix_255",
 )
+HSV_PROBES = (HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX, HSV_MATRIX_255)
 HSV_DEFAULTS: dict[str, Any] = {
     "samples": 1000,
     "hue_tolerance_deg": 0.5,
@@ -68,15 +70,16 @@ def hsv_probe_colors(seed: int, samples: int = 1000) -> np.ndarray:
 
 
 def hsv_probes(seed: int, samples: int = 1000) -> list[ProbeSpec]:
-    """Probes of rgb_to_hsv: scalar calls (pipeline method and module function) and two
-    vectorized variants (three arrays; one (N, 3) array) in case the student vectorized it.
+    """Probes of rgb_to_hsv: scalar calls (pipeline method and module function) and three
+    vectorized variants (three arrays; one (N, 3) array in [0, 1]; the same in 0–255, as a
+    helper that takes colours straight from the cloud's bytes reads them).
 
     Args:
         seed: The rubric's seed (the check rebuilds the input from ``CheckContext.seed``).
         samples: ``params.samples``.
 
     Returns:
-        Four probes; the check reads whichever ran.
+        Five probes; the check reads whichever agrees best.
     """
     rgb = hsv_probe_colors(seed, samples)
     calls = [[float(r), float(g), float(b)] for r, g, b in rgb]
@@ -91,6 +94,8 @@ def hsv_probes(seed: int, samples: int = 1000) -> list[ProbeSpec]:
             seed=seed,
         ),
         ProbeSpec(HSV_MATRIX, list(HSV_METHODS), args=[rgb.copy()], target="pipeline", seed=seed),
+        ProbeSpec(HSV_MATRIX_255, list(HSV_METHODS), args=[rgb * 255.0], target="pipeline",
+                  seed=seed),
     ]
 
 
@@ -161,7 +166,7 @@ def rgb_to_hsv(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     truth = colorsys_hsv(rgb)
     tried: list[str] = []
     best: tuple[HsvAgreement, str, ProbeResult, np.ndarray] | None = None
-    for pname in (HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX):
+    for pname in HSV_PROBES:
         pr = ctx.run.probes.get(pname)
         if pr is None:
             continue
@@ -208,18 +213,23 @@ def rgb_to_hsv(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         HSV_MODULE: "one colour per call (module function)",
         HSV_ARRAYS: "vectorized, three arrays r, g, b",
         HSV_MATRIX: "vectorized, one (N, 3) array",
+        HSV_MATRIX_255: "vectorized, one (N, 3) array of 0–255 values",
     }[pname]
-    interp = [{"item": f"{pr.method} return value", "read_as": a.convention, "called": how}]
+    found = pr.note.split(" on ", 1)[1].split(";", 1)[0] if " on " in pr.note else ""
+    interp = [{"item": f"{pr.method} return value", "read_as": a.convention, "called": how,
+               "found": found}]
     details.update(
         {
             "probe": pname,
             "method": pr.method,
+            "found": found,
             "convention": a.convention,
             "agree_fraction": round(a.fraction, 4),
             "worst": _worst(a, rgb, truth, got),
         }
     )
-    lines = [measured, f"Called {pr.method} {how}; its values read as {a.convention}."]
+    lines = [measured, f"Called {pr.method}" + (f" (found as the {found})" if found else "")
+             + f" {how}; its values read as {a.convention}."]
     if a.convention != "degrees, S and V in [0, 1] (the skeleton's)":
         lines.append(
             f"The skeleton leaves room for this scale, so it costs nothing; it was converted before comparing (tolerance H {a.hue_tol:g}°, S/V {a.sv_tol:.4f})."

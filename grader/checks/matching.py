@@ -106,12 +106,16 @@ def color_of_rgb(rgb: tuple[float, float, float]) -> tuple[str | None, str, bool
         rgb: The marker's ``color.r, color.g, color.b``.
 
     Returns:
-        ``(colour, how, confident)``; colour is None when the colour names no class.
+        ``(colour, how, confident)``; colour is None when the colour names no class, and then
+        ``confident`` says whether that "no colour" is sure (grey, white, black) or the colour
+        lies between classes (magenta, orange, ...).
     """
     h, s, v = rgb_hsv(rgb)
     desc = f"marker colour ({rgb[0]:.2f}, {rgb[1]:.2f}, {rgb[2]:.2f}) = H {h:.0f}°, S {s:.2f}, V {v:.2f}"
     if s < 0.15 or v < 0.15:
-        return None, f"{desc}: grey or dark, names no colour", False
+        # Grey, white or black is what a node that does not classify a cylinder gives it: a
+        # confident "no colour", not a TA's question.
+        return None, f"{desc}: grey, white or black, names no colour", True
     label = None
     if 75.0 <= h <= 165.0:
         label = "green"
@@ -225,7 +229,7 @@ def read_label(marker: MarkerData, texts: list[MarkerData]) -> tuple[str | None,
     if label:
         note = how + ("" if not doubts else f" ({'; '.join(doubts)})")
         return label, "colour", note, bool(doubts) or not confident
-    return None, "none", "; ".join(doubts + [how]), True
+    return None, "none", "; ".join(doubts + [how]), bool(doubts) or not confident
 
 
 def cylinder_detections(
