@@ -189,13 +189,16 @@ def lock_down(root: Path) -> list[str]:
         What could not be locked, and why.
     """
     import grader
+    from grader.recordings.parsedcache import parsed_root
     from grader.resources import cache_dir
 
     if os.geteuid() != 0:
         return ["not root: permissions left as they are"]
     notes = []
     pkg = Path(grader.__file__).resolve().parent
-    targets = [root / "source", cache_dir() / "full", cache_dir() / "truth"]
+    # frames-truth: the decoded truth and point labels prepare caches beside the frames.
+    targets = [root / "source", cache_dir() / "full", cache_dir() / "truth",
+               parsed_root(cache_dir() / "frames")]
     if (pkg.parent / "pyproject.toml").exists():
         notes.append(f"{pkg} is a source checkout, not an installed grader: left readable")
     else:
