@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import time
 from dataclasses import dataclass
@@ -634,9 +635,13 @@ def _merge_timing(ev: RunEvidence, timing: RunEvidence | None, name: str | None)
     if timing is None or not name or name not in timing.recordings:
         return ev
     ev.recordings[name] = timing.recordings[name]
-    seen = {(g.what, g.detail, g.file, g.line) for g in ev.guards}
-    ev.guards = [g for g in timing.guards if (g.what, g.detail, g.file, g.line) not in seen] + \
-        list(ev.guards)
+    # A guard both runs report is said once, in the recordings run's words: a count in it (the
+    # other grader folders hidden) may differ between the runs and says nothing new.
+    def key(g: Any) -> tuple:
+        return (g.what, re.sub(r"\d+", "N", g.detail or ""), g.file, g.line)
+
+    seen = {key(g) for g in ev.guards}
+    ev.guards = [g for g in timing.guards if key(g) not in seen] + list(ev.guards)
     ev.restarts += timing.restarts
     ev.wall_seconds += timing.wall_seconds
     if timing.stdout_tail:
