@@ -1,0 +1,89 @@
+"""Measure the cost of a frame's picture (overlay, draw, JPEG) on 1280x720 organized clouds."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from grader.evidence import FrameRun, FrameTruth, MarkerData, PublishedCloud
+from grader.pictures.camera import fit_camera
+from grader.pictures.frames import THUMB, WIDE, encode, graded_overlay, truth_overlay
+from grader.recordings.labels import label_points
+from grader.recordings.model import OAKD_FRAME, Cloud
+from grader.recordings.scenes import build_scene, poses, render
+
+BOX = (np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0]))
+
+
+def frames(n: int, seed: int) -> list[tuple[FrameTruth, FrameRun]]:
+    """``n`` full-resolution frames of the rgbd_bag_2 scene, each with a plausible student run.
+
+    The student's plane stage is the frame's voxelized non-plane points inside the box, its
+    candidates those near a cylinder, and one upright marker stands on each cylinder.
+    """
+    scene = build_scene("rgbd_bag_2", seed)
+    out = []
+    for i, pose in enumerate(poses("rgbd_bag_2", n, seed)):
+        r = render(scene, pose, i, seed)
+        cloud = Cloud(r.xyz, r.rgb, r.height, r.width, r.stamp_ns, OAKD_FRAME)
+        pl, cy = label_points(r.xyz, r.truth)
+        ft = FrameTruth(i, r.stamp_ns, cloud, r.truth, pl, cy)
+        fin = np.isfinite(r.xyz).all(axis=1)
+        inbox = fin & np.all((r.xyz >= BOX[0]) & (r.xyz <= BOX[1]), axis=1)
+        stage = r.xyz[inbox & (pl < 0)]
+        stage = np.unique(np.floor(stage / 0.02), axis=0).astype(np.float32) * 0.02
+        cand = r.xyz[inbox & (cy >= 0)][::10]
+        clouds = [_cloud("pipeline/stage1_no_planes", stage),
+                  _cloud("pipeline/stage3_candidates", cand)]
+        markers = [MarkerData("viz/detections", c.color, k, 3, 0, OAKD_FRAME, tuple(c.center),
+                              (0.7071, 0.0, 0.0, 0.7071), (2 * c.radius, 2 * c.radius, c.height),
+                              (1.0, 0.0, 0.0, 0.8)) for k, c in enumerate(r.truth.cylinders)]
+        out.append((ft, FrameRun(i, r.stamp_ns, True, 0.1, clouds=clouds, markers=markers)))
+    return out
+
+
+def _cloud(topic: str, xyz: np.ndarray) -> PublishedCloud:
+    n = len(xyz)
+    return PublishedCloud(topic, OAKD_FRAME, 1, n, 16, 16 * n, 16 * n, [],
+                          Cloud(np.asarray(xyz, np.float32), None, 1, n, 0, OAKD_FRAME))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--frames", type=int, default=6)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=20261212)
+    args = ap.parse_args()
+    data = frames(args.frames, args.seed)
+    cam = fit_camera(data[0][0].cloud)
+    why = ["Cylinders: missed the red cylinder at x -0.40, z 1.30"]
+    out = {"input": f"{cam.width}x{cam.height}", "frames": len(data)}
+    for label, width in (("graded_wide", WIDE), ("graded_thumb", THUMB), ("truth_review", WIDE)):
+        times, sizes = [], []
+        for _ in range(args.repeat):
+            for ft, fr in data:
+                t0 = time.perf_counter()
+                if label == "truth_review":
+                    ov = truth_overlay(ft, ["a flag"])
+                else:
+                    ov = graded_overlay(ft, fr, cam, plane_topic="pipeline/stage1_no_planes",
+                                        candidate_topic="pipeline/stage3_candidates", box=BOX,
+                                        cylinders={"misses": [0]}, why=why, max_width=width)
+                _, w, h, n = encode(ft, ov, cam, width)
+                times.append(time.perf_counter() - t0)
+                sizes.append(n)
+        out[label] = {"ms_per_frame_median": round(float(np.median(times)) * 1000, 1),
+                      "ms_per_frame_max": round(float(np.max(times)) * 1000, 1),
+                      "picture": f"{w}x{h}", "kB_median": round(float(np.median(sizes)) / 1024, 1)}
+    t0 = time.perf_counter()
+    for ft, _ in data:
+        fit_camera(ft.cloud)
+    out["fit_camera_ms"] = round((time.perf_counter() - t0) / len(data) * 1000, 1)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()

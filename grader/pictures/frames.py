@@ -1,0 +1,348 @@
+"""Pictures of a graded run's frames, built from the parent's evidence, truth and check results.
+
+Only public results are read: the input cloud and its truth labels (``FrameTruth``), what the
+node published (``FrameRun``) and each check's per-frame details in ``results.json``; never a
+check's internal data, so the checks can change inside without the pictures noticing.
+"""
+
+from __future__ import annotations
+
+import re
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from grader.checks.common import cell_keys, latest_cloud
+from grader.checks.matching import CYLINDER, active_markers, read_label
+from grader.checks.planes import plane_stage_topics
+from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
+from grader.pictures.camera import Camera, fit_camera
+from grader.pictures.encode import data_uri, jpeg
+from grader.pictures.overlay import Dots, Outline, Overlay, Tint, colour_of, draw
+
+GRID = 0.04  # cell size for "is this truth point still in the student's stage": the check's grid
+REMOVABLE = ("floor", "ceiling", "table")
+# Tints: washed white = removed as a plane; orange = a wall removed; amber = a plane left in.
+REMOVED, WALL_REMOVED, LEFT_IN = (255, 255, 255), (255, 110, 0), (255, 200, 0)
+CANDIDATE = (0, 255, 255)
+PLANE_TINTS = {"floor": (90, 140, 255), "ceiling": (180, 120, 255), "table": (255, 170, 60),
+               "wall": (150, 150, 150)}
+_CANDIDATES = re.compile(r"cand|clust|cylinder|stage3", re.IGNORECASE)
+WIDE, THUMB = 640, 320  # picture widths: a frame that lost points, and a thumbnail
+
+
+@dataclass
+class FramePicture:
+    """One encoded picture with what it shows."""
+
+    recording: str
+    frame: int
+    uri: str
+    width: int
+    height: int
+    nbytes: int
+    lost: float = 0.0  # points this frame cost, shared out of each check's loss
+    why: list[str] = field(default_factory=list)  # one line per check it cost points in
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able view for templates and ``report-data.json``."""
+        return {"recording": self.recording, "frame": self.frame, "uri": self.uri,
+                "width": self.width, "height": self.height, "bytes": self.nbytes,
+                "lost": round(self.lost, 3), "why": list(self.why), "note": self.note,
+                "anchor": anchor(self.recording, self.frame)}
+
+
+def anchor(recording: str, frame: int) -> str:
+    """The page anchor of a frame's picture."""
+    return "frame-" + re.sub(r"[^A-Za-z0-9_-]", "-", recording) + f"-{frame}"
+
+
+def encode(ft: FrameTruth, overlay: Overlay, cam: Camera | None = None,
+           max_width: int = WIDE) -> tuple[str, int, int, int]:
+    """Draw and encode a frame.
+
+    Args:
+        ft: The input frame.
+        overlay: What to draw.
+        cam: The recording's camera (fitted once); fitted from this frame when None.
+        max_width: Width limit.
+
+    Returns:
+        ``(data_uri, width, height, nbytes)``.
+    """
+    cam = cam or fit_camera(ft.cloud)
+    if not cam.organized and not overlay.note:
+        overlay.note = "not an organized cloud: drawn through a camera fitted to its points"
+    pic = draw(ft.cloud, cam, overlay, max_width)
+    data = jpeg(pic)
+    return data_uri(data), pic.width, pic.height, len(data)
+
+
+# -- the truth alone (grader truth review) --------------------------------------------------------
+
+
+def truth_overlay(ft: FrameTruth, flags: list[str] | None = None, cam: Camera | None = None,
+                  max_width: int = WIDE) -> Overlay:
+    """The truth drawn on its frame: planes tinted by kind, cylinders outlined and labelled.
+
+    Args:
+        ft: A frame with truth and point labels.
+        flags: The review's doubts about this frame, shown in the bottom line.
+        cam: The recording's camera (fitted from this frame when None).
+        max_width: The picture's width (only its pixels are tinted).
+
+    Returns:
+        The overlay.
+    """
+    ov = Overlay(reason="; ".join(flags or []))
+    if ft.truth is None:
+        ov.note = "no truth for this frame"
+        return ov
+    if ft.plane_index is not None:
+        idx = _sample(ft, fit_camera(ft.cloud) if cam is None else cam, max_width)
+        lab = ft.plane_index[idx]
+        for k, pl in enumerate(ft.truth.planes):
+            ov.tints.append(Tint(idx[lab == k], PLANE_TINTS.get(pl.kind, (150, 150, 150)), 0.45))
+    for cy in ft.truth.cylinders:
+        ov.outlines.append(Outline(tuple(cy.center), tuple(cy.axis), cy.radius, cy.height,
+                                   colour_of(cy.color),
+                                   f"{cy.color} r{cy.radius * 100:.1f}cm {cy.visible_points}pt"))
+    return ov
+
+
+# -- a graded frame -------------------------------------------------------------------------------
+
+
+def _stage_topic(evidence: RunEvidence, rec: str, details: dict[str, Any]) -> str | None:
+    info = ((details.get("plane_removal") or {}).get("recordings") or {}).get(rec) or {}
+    if info.get("topic"):
+        return str(info["topic"])
+    topics = sorted({c.topic for fr in evidence.recordings[rec].frames for c in fr.clouds})
+    named = plane_stage_topics(topics)
+    return named[0] if named and named != topics else None
+
+
+def _candidate_topic(evidence: RunEvidence, rec: str, plane_topic: str | None) -> str | None:
+    topics = sorted({c.topic for fr in evidence.recordings[rec].frames for c in fr.clouds})
+    named = [t for t in topics if t != plane_topic and _CANDIDATES.search(t.rsplit("/", 1)[-1])]
+    return named[0] if named else None
+
+
+def _box(details: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    b = (details.get("box_filter") or {}).get("box") or {}
+    if b.get("min") and b.get("max"):
+        return np.asarray(b["min"], float), np.asarray(b["max"], float)
+    return np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
+
+
+def _sample(ft: FrameTruth, cam: Camera, max_width: int) -> np.ndarray:
+    # Only the pixels the picture keeps are tested, so a 1280x720 frame costs a quarter.
+    n = len(ft.cloud.xyz)
+    if not cam.organized:
+        return np.arange(n)
+    step = max(1, -(-cam.width // max_width))
+    return np.arange(n).reshape(ft.cloud.height, ft.cloud.width)[::step, ::step].ravel()
+
+
+def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_topic: str | None,
+                   candidate_topic: str | None, box: tuple[np.ndarray, np.ndarray],
+                   cylinders: dict[str, Any] | None, why: list[str], max_width: int = WIDE
+                   ) -> Overlay:
+    """A graded frame: what the node removed and kept, the truth and the node's markers.
+
+    Args:
+        ft: The input frame with truth.
+        fr: The node's run of it (None when it never got there).
+        cam: The recording's camera.
+        plane_topic: The student's plane-removed stage (the plane check's choice).
+        candidate_topic: The student's cylinder-candidates stage, if published.
+        box: The box the truth is judged in.
+        cylinders: This frame's row of the cylinder check's details (misses marked).
+        why: Lines saying what this frame cost.
+        max_width: The picture's width (the removal test runs on its pixels only).
+
+    Returns:
+        The overlay.
+    """
+    ov = Overlay(reason=why[0] if why else "")
+    truth = ft.truth
+    stage = latest_cloud(fr, plane_topic) if fr is not None and plane_topic else None
+    if truth is not None and ft.plane_index is not None and stage is not None:
+        idx = _sample(ft, cam, max_width)
+        lab = ft.plane_index[idx]
+        idx, lab = idx[lab >= 0], lab[lab >= 0]
+        xyz = np.asarray(ft.cloud.xyz)[idx]
+        lo, hi = (np.asarray(b, np.float32) for b in box)  # float32: no upcast copies
+        with np.errstate(invalid="ignore"):
+            inside = np.all((xyz >= lo) & (xyz <= hi), axis=1)
+        idx, lab, xyz = idx[inside], lab[inside], xyz[inside]
+        inv = np.float32(1.0 / GRID)
+        kept = np.unique(cell_keys(np.floor(_finite(stage.cloud.xyz) * inv)))
+        keys = cell_keys(np.floor(xyz * inv))
+        present = np.zeros(len(idx), bool)
+        if len(kept):
+            pos = np.minimum(np.searchsorted(kept, keys), len(kept) - 1)
+            present = kept[pos] == keys
+        removable = np.array([pl.kind in REMOVABLE for pl in truth.planes] + [False])[lab]
+        for mask, rgb in ((removable & ~present, REMOVED), (~removable & ~present, WALL_REMOVED),
+                          (removable & present, LEFT_IN)):
+            ov.tints.append(Tint(idx[mask], rgb, 0.5))
+    cand = latest_cloud(fr, candidate_topic) if fr is not None and candidate_topic else None
+    if cand is not None:
+        pts = _finite(cand.cloud.xyz)
+        ov.dots.append(Dots(pts[:: max(1, len(pts) // 20000)], CANDIDATE))
+    misses = set((cylinders or {}).get("misses") or [])
+    if truth is not None:
+        for i, cy in enumerate(truth.cylinders):
+            label = cy.color + (" missed" if i in misses else "")
+            ov.outlines.append(Outline(tuple(cy.center), tuple(cy.axis), cy.radius, cy.height,
+                                       colour_of(cy.color), label, 3 if i in misses else 2))
+    if fr is not None:
+        standing = active_markers(fr.markers)
+        texts = [m for m in standing if m.type == 9]  # TEXT_VIEW_FACING
+        for m in standing:
+            if m.type != CYLINDER:
+                continue
+            label = read_label(m, texts)[0]
+            rgb = tuple(int(max(0.0, min(1.0, float(c))) * 255) for c in m.color[:3])
+            ov.outlines.append(Outline(tuple(m.position), _marker_axis(m.orientation),
+                                       abs(float(m.scale[0])) / 2, abs(float(m.scale[2])), rgb,
+                                       f"you: {label or '?'}", 1, fill=True))
+    return ov
+
+
+def _finite(xyz: np.ndarray) -> np.ndarray:
+    p = np.asarray(xyz).reshape(-1, 3)
+    return p[np.isfinite(p).all(axis=1)]
+
+
+def _marker_axis(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    # A CYLINDER marker stands along its local z: the quaternion's rotation of (0, 0, 1).
+    x, y, z, w = (float(v) for v in q)
+    n = (x * x + y * y + z * z + w * w) ** 0.5
+    if not n or n != n:
+        return (0.0, 0.0, 1.0)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+
+
+# -- which frames cost what -----------------------------------------------------------------------
+
+
+def _xz(c: dict[str, Any]) -> str:
+    try:
+        return f"x {float(c.get('x')):.2f}, z {float(c.get('z')):.2f}"
+    except (TypeError, ValueError):
+        return "an unknown place"
+
+
+def frame_faults(results: dict[str, Any]) -> dict[tuple[str, int], list[tuple[float, str]]]:
+    """Points each frame cost, per check, read from the checks' per-frame details.
+
+    A check's lost points are shared among its failing frames in proportion to how much each
+    failed (a frame missing two cylinders weighs two), so the frames' losses add up to the
+    check's.
+
+    Args:
+        results: The results document.
+
+    Returns:
+        ``{(recording, frame): [(points, why), ...]}``.
+    """
+    out: dict[tuple[str, int], list[tuple[float, str]]] = defaultdict(list)
+    for t in results.get("tests") or []:
+        if not isinstance(t, dict):
+            continue
+        lost = float(t.get("max_score") or 0) - float(t.get("score") or 0)
+        d = (t.get("extra_data") or {}).get("details") or {}
+        if lost <= 1e-9 or not isinstance(d, dict):
+            continue
+        faults: list[tuple[str, int, float, str]] = []
+        for rec, info in (d.get("recordings") or {}).items():
+            for f in (info or {}).get("frames") or [] if isinstance(info, dict) else []:
+                if not isinstance(f, dict) or "frame" not in f:
+                    continue
+                truth = f.get("truth") or []
+                miss, fps = f.get("misses") or [], f.get("false_positives") or []
+                dets = f.get("detections") or []
+                if f.get("error"):
+                    faults.append((rec, int(f["frame"]), 1.0, str(f["error"])))
+                elif miss or fps:
+                    words = [f"missed the {truth[i].get('color')} cylinder at {_xz(truth[i])}"
+                             for i in miss if i < len(truth)]
+                    words += [f"a marker at {_xz(dets[i])} matches no cylinder"
+                              for i in fps if i < len(dets)]
+                    faults.append((rec, int(f["frame"]), float(len(miss) + len(fps)),
+                                   "; ".join(words)))
+                elif f.get("passed") is False:
+                    faults.append((rec, int(f["frame"]), 1.0, str(f.get("why") or "failed")))
+        for row in d.get("labels") or []:
+            if isinstance(row, dict) and row.get("correct") is False and "frame" in row:
+                faults.append((str(row.get("recording")), int(row["frame"]), 1.0,
+                               f"labelled {row.get('label') or 'nothing'}, it is "
+                               f"{row.get('truth')}"))
+        total = sum(w for *_, w, _ in faults)
+        for rec, frame, w, why in faults:
+            out[(rec, frame)].append((lost * w / total, f"{t.get('name')}: {why}"))
+    return out
+
+
+def run_pictures(results: dict[str, Any], evidence: RunEvidence | None,
+                 truths: dict[str, RecordingTruth], *, timing: str | None = None,
+                 wide: int = WIDE, thumb: int = THUMB) -> dict[str, list[dict[str, Any]]]:
+    """Every graded frame pictured: those that cost points (worst first), then the rest.
+
+    Args:
+        results: The results document (its checks' details say what each frame cost).
+        evidence: The student's run.
+        truths: The graded recordings.
+        timing: The timing run's name (not pictured: it has no truth).
+        wide: Width of a picture of a frame that cost points.
+        thumb: Width of the other frames' thumbnails.
+
+    Returns:
+        ``{"lost": [...], "rest": [...]}`` of :meth:`FramePicture.to_dict` rows.
+    """
+    out: dict[str, list[dict[str, Any]]] = {"lost": [], "rest": []}
+    if evidence is None:
+        return out
+    faults = frame_faults(results)
+    details = {str((t.get("extra_data") or {}).get("check") or t.get("name")):
+               (t.get("extra_data") or {}).get("details") or {}
+               for t in results.get("tests") or [] if isinstance(t, dict)}
+    box = _box(details)
+    cyl_rows = {(rec, int(f["frame"])): f
+                for rec, info in ((details.get("cylinder_f1") or {}).get("recordings") or {}).items()
+                for f in (info or {}).get("frames") or [] if isinstance(f, dict) and "frame" in f}
+    lost_rows, rest_rows = [], []
+    for name, rt in truths.items():
+        if name == timing or name not in evidence.recordings or not rt.frames:
+            continue
+        run = evidence.recordings[name]
+        by_stamp = {fr.stamp_ns: fr for fr in run.frames}
+        plane_topic = _stage_topic(evidence, name, details)
+        cand_topic = _candidate_topic(evidence, name, plane_topic)
+        try:
+            cam = fit_camera(rt.frames[0].cloud)
+        except Exception:  # a picture must never fail a grade
+            continue
+        for ft in rt.frames:
+            if ft.truth is None:
+                continue
+            cost = faults.get((name, ft.index), [])
+            lost = sum(p for p, _ in cost)
+            why = [w for _, w in sorted(cost, key=lambda c: -c[0])]
+            width = wide if lost > 1e-9 else thumb
+            ov = graded_overlay(ft, by_stamp.get(ft.stamp_ns), cam, plane_topic=plane_topic,
+                                candidate_topic=cand_topic, box=box,
+                                cylinders=cyl_rows.get((name, ft.index)), why=why, max_width=width)
+            uri, w, h, n = encode(ft, ov, cam, width)
+            pic = FramePicture(name, ft.index, uri, w, h, n, lost, why, ov.note)
+            (lost_rows if lost > 1e-9 else rest_rows).append(pic)
+    lost_rows.sort(key=lambda p: (-p.lost, p.recording, p.frame))
+    out["lost"] = [p.to_dict() for p in lost_rows]
+    out["rest"] = [p.to_dict() for p in rest_rows]
+    return out
