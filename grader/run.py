@@ -123,11 +123,11 @@ def grade(opts: GradeOptions) -> Graded:
 
 def _render_report(graded: Graded, opts: GradeOptions) -> None:
     try:
-        from grader.report import render_report
+        from grader.pages import write_pages
     except ImportError:
         return
     try:
-        render_report(graded.results, graded.context, opts.out)
+        write_pages(graded.results, graded.context, opts.out)
     except Exception as exc:  # a report bug must never lose the grade already written
         (opts.out / "report-error.txt").write_text(
             f"report rendering failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}",

@@ -11,7 +11,7 @@ import pytest
 from browser import CHROMIUM, Chromium, png_pixels
 from report_cases import build
 
-from grader.report import render_report
+from grader.pages import write_pages
 
 pytestmark = [
     pytest.mark.browser,
@@ -32,7 +32,7 @@ def pages(tmp_path_factory):
     out = {}
     for scenario in ("reference", "crash", "skeleton"):
         results, context = build(scenario)
-        render_report(results, context, root / scenario)
+        write_pages(results, context, root / scenario)
         out[scenario] = root / scenario
     return out
 

@@ -15,7 +15,7 @@ from grader.checkoff.facts import extract_facts
 from grader.checkoff.questions import build_questions, load_bank, run_facts
 from grader.checkoff.record import apply_checkoff, apply_recorded, validate
 from grader.cli import main
-from grader.report import render_report
+from grader.pages import write_pages
 from grader.resources import rubrics_dir
 
 BANK = load_bank(rubrics_dir() / "assignment1" / "questions.yaml")
@@ -212,7 +212,7 @@ def test_bank_is_validated(tmp_path):
 def graded_dir(tmp_path: Path, scenario: str = "reference") -> tuple[Path, Path, dict]:
     results, context = build(scenario)
     out = tmp_path / "out"
-    render_report(results, context, out)
+    write_pages(results, context, out)
     (out / "results.json").write_text(json.dumps(results), encoding="utf-8")
     sub = tmp_path / "cylinder_node.py"
     sub.write_text(context["sources"]["cylinder_node.py"], encoding="utf-8")

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from report_cases import REFERENCE, SCENARIOS, build, line_of
 
-from grader.report import render_report
+from grader.pages import write_pages
 from grader.report.render import rerender, why_sentence
 from grader.results import fault_results
 from grader.rubric import load_rubric
@@ -62,7 +62,7 @@ def render_case(tmp_path: Path, scenario: str, **kw) -> tuple[dict, _Page, Path]
     if key not in _RENDERED:
         results, context = build(scenario, **kw)
         out = tmp_path / scenario
-        path = render_report(results, context, out)
+        path = write_pages(results, context, out)
         assert path == out / "report.html"
         _RENDERED[key] = (results, parse(path), out)
     return _RENDERED[key]
@@ -70,7 +70,10 @@ def render_case(tmp_path: Path, scenario: str, **kw) -> tuple[dict, _Page, Path]
 
 def assert_self_contained(page: _Page, html: str) -> None:
     for tag, a in page.tags:
-        assert tag not in ("script", "link", "iframe", "img", "object", "embed"), tag
+        assert tag not in ("script", "link", "iframe", "object", "embed"), tag
+        if tag == "img":  # pictures are embedded: a data URI, never a file or a URL
+            assert a.get("src", "").startswith("data:image/jpeg;base64,"), a.get("src", "")[:40]
+            continue
         for key in ("src", "href"):
             v = a.get(key)
             if v is not None:
@@ -207,7 +210,7 @@ def test_review_items_are_boxed_at_the_top(tmp_path):
     results, context = build("reference")
     results["extra_data"]["review"].append({"item": "cylinder_node.py:12", "kind": "scan",
                                             "why": "dynamic import: __import__(name)"})
-    path = render_report(results, context, tmp_path)
+    path = write_pages(results, context, tmp_path)
     html = path.read_text(encoding="utf-8")
     box = html.split('id="review"')[1].split("</div>")[0]
     assert "dynamic import: __import__(name)" in box and "2 item(s)" in box
@@ -218,7 +221,7 @@ def test_grader_fault_page(tmp_path):
     rubric = load_rubric()
     results = fault_results(rubric, "KeyError: 'x'", {"submission": "s.zip",
                                                        "grader_traceback": ["Traceback", "KeyError: 'x'"]})
-    path = render_report(results, {"fault": "Traceback (most recent call last):\nKeyError: 'x'"},
+    path = write_pages(results, {"fault": "Traceback (most recent call last):\nKeyError: 'x'"},
                          tmp_path)
     page = parse(path)
     assert "Not graded: the grader itself failed" in page.all
@@ -240,7 +243,7 @@ def test_intake_error_and_nothing_gradable_still_render(tmp_path):
                                 execution_time=0.1)
         ctx = {"evidence": None, "truths": {}, "checks": checks, "scan": {}, "sources": {},
                "timing_recording": None, "public_only": False}
-        page = parse(render_report(results, ctx, tmp_path / str(len(why))))
+        page = parse(write_pages(results, ctx, tmp_path / str(len(why))))
         assert why in page.all
         assert "0 / 15" in page.all
         assert not (tmp_path / str(len(why)) / "checkoff.html").exists()
@@ -248,20 +251,20 @@ def test_intake_error_and_nothing_gradable_still_render(tmp_path):
 
 def test_empty_context_renders(tmp_path):
     results, _ = build("skeleton")
-    page = parse(render_report(results, {}, tmp_path))
+    page = parse(write_pages(results, {}, tmp_path))
     assert "skeleton.zip" in page.all
 
 
 def test_student_text_is_escaped(tmp_path):
     results, context = build("crash")
     results["extra_data"]["review"].append({"item": "<script>alert(1)</script>", "why": "x"})
-    html = render_report(results, context, tmp_path).read_text(encoding="utf-8")
+    html = write_pages(results, context, tmp_path).read_text(encoding="utf-8")
     assert "<script>alert(1)" not in html and "&lt;script&gt;" in html
 
 
 def test_public_only_hides_truth_details(tmp_path):
     results, context = build("fail_cylinders", public_only=True)
-    html = render_report(results, context, tmp_path).read_text(encoding="utf-8")
+    html = write_pages(results, context, tmp_path).read_text(encoding="utf-8")
     assert 'class="truth"' not in html and "truth planes" in html  # column header only
     assert "floor [0, -1, 0, 0.3]" not in html
     assert not (tmp_path / "checkoff.html").exists()
@@ -269,7 +272,7 @@ def test_public_only_hides_truth_details(tmp_path):
 
 def test_rerender_keeps_evidence_and_saved_data_is_json(tmp_path):
     results, context = build("reference")
-    render_report(results, context, tmp_path)
+    write_pages(results, context, tmp_path)
     (tmp_path / "results.json").write_text(json.dumps(results), encoding="utf-8")
     first = (tmp_path / "report.html").read_text(encoding="utf-8")
     json.loads((tmp_path / "report-data.json").read_text(encoding="utf-8"))
@@ -291,7 +294,7 @@ def test_terminal_summary_is_plain_off_a_terminal(tmp_path):
     from grader.summary import print_summary
 
     results, context = build("banned")
-    render_report(results, context, tmp_path)
+    write_pages(results, context, tmp_path)
     (tmp_path / "results.json").write_text(json.dumps(results), encoding="utf-8")
     buf = io.StringIO()
     print_summary(results, tmp_path / "results.json", buf)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import sys
 import tempfile
@@ -11,11 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from markupsafe import Markup
 
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_CHECKS, ROLE_TITLES, Facts, extract_facts
 from grader.checkoff.questions import Question, build_questions, load_bank, run_facts
+from grader.report.page import env, excerpt, header, style, write
 
 SOURCE_CAP = 400_000
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
@@ -69,8 +70,6 @@ def code_map(facts: Facts, run: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _excerpts(q: Question, sources: dict[str, str]) -> list[list[dict[str, Any]]]:
-    from grader.report.render import excerpt
-
     out = []
     for r in q.refs:
         rows = excerpt(sources, r.file, r.line, around=1)
@@ -81,9 +80,26 @@ def _excerpts(q: Question, sources: dict[str, str]) -> list[list[dict[str, Any]]
     return out
 
 
+_FRAME_OF = re.compile(r"(?:([\w:.-]+) frame (\d+))|(?:frame (\d+) of ([\w:.-]+))")
+
+
+def frame_picture(q: Question, pictures: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The picture of the frame a question names ("rgbd_bag_2 frame 3"), if one was made."""
+    if not pictures:
+        return None
+    rows = {(p["recording"], int(p["frame"])): p
+            for p in (pictures.get("lost") or []) + (pictures.get("rest") or [])}
+    for m in _FRAME_OF.finditer(f"{q.text} {q.listen}"):
+        rec, frame = (m.group(1), m.group(2)) if m.group(1) else (m.group(4), m.group(3))
+        pic = rows.get((rec, int(frame)))
+        if pic is not None:
+            return pic
+    return None
+
+
 def write_sheet(results: dict[str, Any], run: dict[str, Any], sources: dict[str, str],
-                out_dir: Path, *, submission_arg: str = "SUBMISSION", mismatch: str | None = None
-                ) -> Path:
+                out_dir: Path, *, submission_arg: str = "SUBMISSION", mismatch: str | None = None,
+                pictures: dict[str, Any] | None = None) -> Path:
     """Write ``checkoff.html`` and ``checkoff-template.yaml`` into ``out_dir``.
 
     Args:
@@ -93,6 +109,7 @@ def write_sheet(results: dict[str, Any], run: dict[str, Any], sources: dict[str,
         out_dir: The results folder.
         submission_arg: How the sheet names the submission in the record command.
         mismatch: A warning shown on top (the submission is not the one graded).
+        pictures: The report's frame pictures; a question about a frame shows its picture.
 
     Returns:
         The sheet's path.
@@ -100,22 +117,21 @@ def write_sheet(results: dict[str, Any], run: dict[str, Any], sources: dict[str,
     Raises:
         CheckoffError: The question bank cannot be read.
     """
-    from grader.report.render import TEMPLATES, _env, _write, header
-
     extra = results.get("extra_data") or {}
     facts = extract_facts(sources, extra.get("graded_file"))
     bank = load_bank(bank_path(results))
     questions = build_questions(facts, run, bank, sources)
-    qs = [{**q.to_dict(), "refs": q.refs, "excerpts": _excerpts(q, sources)} for q in questions]
-    html = _env().get_template("checkoff.html.j2").render(
+    qs = [{**q.to_dict(), "refs": q.refs, "excerpts": _excerpts(q, sources),
+           "picture": frame_picture(q, pictures)} for q in questions]
+    html = env().get_template("checkoff.html.j2").render(
         h=header(results), functions=code_map(facts, run), loops=facts.loops, questions=qs,
-        style=Markup((TEMPLATES / "style.css").read_text(encoding="utf-8")),
+        style=style(),
         submission_arg=submission_arg, results_arg=str(out_dir), mismatch=mismatch,
         recorded=extra.get("oral_checkoff"),
     )
     out_dir = Path(out_dir)
     path = out_dir / "checkoff.html"
-    _write(path, html)
+    write(path, html)
     template = {
         "submission_sha256": extra.get("submission_sha256"),
         "by": "",
@@ -123,10 +139,10 @@ def write_sheet(results: dict[str, Any], run: dict[str, Any], sources: dict[str,
         "note": "",
         "questions": [{"id": q.id, "mark": "explained | partly | not", "note": ""} for q in questions],
     }
-    _write(out_dir / "checkoff-template.yaml",
+    write(out_dir / "checkoff-template.yaml",
            "# Fill in and record with: grader checkoff record SUBMISSION --file THIS_FILE\n"
            + yaml.safe_dump(template, sort_keys=False, allow_unicode=True))
-    _write(out_dir / "checkoff-questions.json",
+    write(out_dir / "checkoff-questions.json",
            json.dumps([q.to_dict() for q in questions], indent=1))
     return path
 
@@ -176,6 +192,16 @@ def submission_sources(submission: Path, tmp: Path) -> tuple[dict[str, str], str
     return sources, located.graded_file, ws.sha256
 
 
+def _saved_pictures(out_dir: Path) -> dict[str, Any] | None:
+    from grader.report.render import REPORT_DATA
+
+    try:
+        view = json.loads((Path(out_dir) / REPORT_DATA).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    return view.get("pictures") if isinstance(view, dict) else None
+
+
 def cli_checkoff(args: argparse.Namespace) -> int:
     """``grader checkoff SUBMISSION [--results DIR]``: write ``DIR/checkoff.html``."""
     out_dir = Path(args.results)
@@ -202,7 +228,7 @@ def cli_checkoff(args: argparse.Namespace) -> int:
         except (OSError, json.JSONDecodeError):
             run = run_facts(results, {"sources": sources})
         path = write_sheet(results, run, sources, out_dir, submission_arg=str(sub),
-                           mismatch=mismatch)
+                           mismatch=mismatch, pictures=_saved_pictures(out_dir))
     except CheckoffError as exc:
         print(f"grader checkoff: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -3,23 +3,20 @@
 from __future__ import annotations
 
 import colorsys
-import datetime as _dt
 import json
 import math
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-import jinja2
 import numpy as np
 from markupsafe import Markup
 
 from grader.errors import GraderError
 from grader.report import svg
+from grader.report.page import env, excerpt, header, num, style, write
 
-TEMPLATES = Path(__file__).resolve().parent / "templates"
 REPORT_DATA = "report-data.json"  # the evidence view, kept so a recorded checkoff can re-render
-CHECKOFF_DATA = "checkoff-data.json"  # run facts for `grader checkoff`
 MAX_FRAMES = 30  # rows per recording in per-frame tables
 MAX_PLOTS = 12  # top-down plots per recording
 PROBE_CHECK = {"box_filter": "box_filter", "downsample": "voxel_grid",
@@ -29,99 +26,6 @@ PROBE_CHECK = {"box_filter": "box_filter", "downsample": "voxel_grid",
 
 class ReportError(GraderError):
     """The report cannot be written."""
-
-
-def _env() -> jinja2.Environment:
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(TEMPLATES)),
-        autoescape=jinja2.select_autoescape(["html", "j2"]),
-        trim_blocks=True,
-        lstrip_blocks=True,
-        undefined=jinja2.ChainableUndefined,
-    )
-    env.filters["num"] = _num
-    env.filters["codespans"] = codespans
-    env.filters["pct"] = lambda x: "–" if _absent(x) else f"{float(x):.0%}"
-    env.filters["cm"] = lambda x: "–" if _absent(x) else f"{float(x) * 100:.1f}"
-    return env
-
-
-def codespans(text: Any) -> Markup:
-    """Escape text and show its `backtick` spans as code."""
-    parts = str(text).split("`")
-    out = []
-    for i, p in enumerate(parts):
-        esc = str(Markup.escape(p))
-        out.append(f"<code>{esc}</code>" if i % 2 and i < len(parts) - 1 else
-                   (esc if i % 2 == 0 else "`" + esc))
-    return Markup("".join(out))
-
-
-def _absent(x: Any) -> bool:
-    return x is None or isinstance(x, jinja2.Undefined)
-
-
-def _num(x: Any, digits: int = 3) -> str:
-    if _absent(x):
-        return "–"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, (int, float)):
-        if isinstance(x, float) and not math.isfinite(x):
-            return str(x)
-        return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
-    if isinstance(x, (list, tuple)):
-        return "[" + ", ".join(_num(v, digits) for v in x) + "]"
-    return str(x)
-
-
-# -- pieces shared by the report and the checkoff sheet ------------------------------------------
-
-
-def excerpt(sources: dict[str, str], file: str | None, line: int | None, around: int = 3
-            ) -> list[dict[str, Any]]:
-    """Lines around ``file:line`` of the student's source, the line itself marked.
-
-    Args:
-        sources: Source text by relative path.
-        file: The file.
-        line: The 1-based line.
-        around: Lines shown before and after.
-
-    Returns:
-        ``{n, text, hit}`` rows (empty when the source is not known).
-    """
-    if not file or not line or file not in sources:
-        return []
-    lines = sources[file].splitlines()
-    if not 0 < int(line) <= len(lines):
-        return []
-    lo, hi = max(1, int(line) - around), min(len(lines), int(line) + around)
-    return [{"n": n, "text": lines[n - 1], "hit": n == int(line)} for n in range(lo, hi + 1)]
-
-
-def header(results: dict[str, Any]) -> dict[str, Any]:
-    """Who and what: submission, hash, file, versions, date, score with bonus and deductions."""
-    extra = results.get("extra_data", {}) or {}
-    cats = extra.get("categories", {}) or {}
-    bonus = sum(float(c.get("score", 0)) for c in cats.values() if c.get("bonus"))
-    ded = [d for d in extra.get("deductions", []) or []]
-    return {
-        "submission": extra.get("submission") or "(unnamed submission)",
-        "sha256": extra.get("submission_sha256"),
-        "graded_file": extra.get("graded_file"),
-        "grader_version": extra.get("grader_version"),
-        "rubric": extra.get("rubric"),
-        "rubric_version": extra.get("rubric_version"),
-        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        "score": float(results.get("score", 0.0) or 0.0),
-        "max_score": extra.get("max_score"),
-        "bonus": bonus,
-        "bonus_max": extra.get("bonus_max"),
-        "deductions": sum(float(d.get("points", 0) or 0) for d in ded),
-        "execution_time": results.get("execution_time"),
-        "fault": bool(extra.get("grader_fault")),
-    }
 
 
 def _tests(results: dict[str, Any]) -> list[dict[str, Any]]:
@@ -389,7 +293,7 @@ def ros_topics(evidence, timing: str | None, period: float | None) -> dict[str, 
     for st in sorted(stats.values(), key=lambda s: s["topic"]):
         per = st["count"] / frames if frames else 0.0
         summ = st["summary"] or {}
-        text = ", ".join(f"{k}: {_num(v)}" for k, v in list(summ.items())[:8]) if isinstance(
+        text = ", ".join(f"{k}: {num(v)}" for k, v in list(summ.items())[:8]) if isinstance(
             summ, dict) else str(summ)
         rows.append({**st, "per_frame": per,
                      "hz": per / period if period else None, "summary_text": text[:300]})
@@ -418,8 +322,6 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
     Returns:
         A JSON-able dict (SVG kept as strings) saved as ``report-data.json``.
     """
-    from grader.checkoff.facts import extract_facts
-
     ev = context.get("evidence")
     truths = context.get("truths") or {}
     sources = context.get("sources") or {}
@@ -428,13 +330,6 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
     box = _box(results)
     details = {_check_id(t): (t.get("extra_data") or {}).get("details") or {} for t in _tests(results)}
     lag = timing_view(details.get("lag") or {})
-    facts = None
-    graded = (results.get("extra_data") or {}).get("graded_file")
-    if sources:
-        try:
-            facts = extract_facts(sources, graded)
-        except Exception:  # a report must not fail on an odd source file
-            facts = None
     view: dict[str, Any] = {
         "public_only": public,
         "errors": _errors(ev, sources, timing),
@@ -456,20 +351,32 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
         "deductions_src": deduction_view(results, sources),
     }
     thresholds = []
-    if facts is not None:
+    hue_tests = context.get("hue_tests")  # read off the student's code by the caller
+    if hue_tests is not None:
         seen = set()
-        for t in facts.hue_tests:
+        for t in hue_tests:
             for v in t["numbers"]:
                 if v not in seen:
                     seen.add(v)
-                    thresholds.append({"value": v, "line": t["ref"].line})
-        view["hue_tests"] = [{"line": t["ref"].line, "text": t["ref"].text} for t in facts.hue_tests]
+                    thresholds.append({"value": v, "line": t["line"]})
+        view["hue_tests"] = [{"line": t["line"], "text": t["text"]} for t in hue_tests]
+    view["pictures"] = _pictures(results, context)
     pts = [{"h": r["h"], "color": r.get("truth") if r.get("truth") in svg.COLORS else r.get("label"),
             "label": r.get("label")} for r in view["labels"] if r.get("h") is not None]
     view["hue_strip"] = Markup(svg.hue_strip(thresholds, pts)) if (thresholds or pts) else None
     view["hue_thresholds"] = thresholds
     view["plane_probe"] = (details.get("plane_removal") or {}).get("probe") or {}
     return view
+
+
+def _pictures(results: dict[str, Any], context: dict[str, Any]) -> dict[str, Any]:
+    from grader.pictures.frames import run_pictures
+
+    try:
+        return run_pictures(results, context.get("evidence"), context.get("truths") or {},
+                            timing=context.get("timing_recording"))
+    except Exception as exc:  # a picture must never cost the student their report
+        return {"lost": [], "rest": [], "error": f"{type(exc).__name__}: {exc}"}
 
 
 def _truth_planes(truths: dict[str, Any], public: bool) -> dict[str, list[dict[str, Any]]]:
@@ -519,12 +426,6 @@ def _unjson(x: Any) -> Any:
 # -- rendering ----------------------------------------------------------------------------------
 
 
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-
-
 def page(results: dict[str, Any], view: dict[str, Any], out_dir: Path,
          fault: str | None = None) -> str:
     """The report's HTML from results and a context view."""
@@ -534,19 +435,65 @@ def page(results: dict[str, Any], view: dict[str, Any], out_dir: Path,
     for c in cats:
         for t in c["checks"]:
             checks_by_id[_check_id(t)] = t
+    lost_frames = ((view or {}).get("pictures") or {}).get("lost") or []
+    frames_by_cat: dict[str, list[dict[str, Any]]] = {}
+    for c in cats:
+        c["lost"] = 0.0 if c["bonus"] else max(0.0, c["max"] - c["score"])
+        names = tuple(f"{t.get('name')}:" for t in c["checks"])
+        frames_by_cat[c["id"]] = [p for p in lost_frames
+                                  if any(w.startswith(names) for w in p.get("why") or [])]
     checkoff = extra.get("oral_checkoff")
-    tmpl = _env().get_template("report.html.j2")
+    tmpl = env().get_template("report.html.j2")
     return tmpl.render(
         h=header(results), cats=cats, v=view, fault=fault, results=results, extra=extra,
         review=extra.get("review") or [], check_id=_check_id, why=why_sentence,
         deductions=view.get("deductions_src") or deduction_view(results, {}),
         checkoff=checkoff, checkoff_sheet=(out_dir / "checkoff.html").exists(),
-        style=Markup((TEMPLATES / "style.css").read_text(encoding="utf-8")),
+        frames_by_cat=frames_by_cat,
+        style=style(),
     )
 
 
+def fault_of(results: dict[str, Any], context: dict[str, Any]) -> str | None:
+    """The grader's own traceback when the grade failed, else None."""
+    fault = (context or {}).get("fault")
+    extra = results.get("extra_data") or {}
+    if fault is None and extra.get("grader_fault"):
+        fault = "\n".join(extra.get("grader_traceback") or []) or str(results.get("output", ""))
+    return fault
+
+
+def view_of(results: dict[str, Any], context: dict[str, Any]) -> dict[str, Any]:
+    """The report's view of a graded run (empty after a grader fault)."""
+    return {} if fault_of(results, context) else context_view(results, context or {})
+
+
+def write_report(results: dict[str, Any], view: dict[str, Any], out_dir: Path,
+                 fault: str | None = None) -> Path:
+    """Write ``report.html`` and ``report-data.json`` (the view, to re-render it later).
+
+    Args:
+        results: The results document.
+        view: :func:`view_of` the run.
+        out_dir: The output folder.
+        fault: The grader's traceback, when the grade failed.
+
+    Returns:
+        The report's path.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write(out_dir / REPORT_DATA, json.dumps(_jsonable(view), allow_nan=False))
+    path = out_dir / "report.html"
+    write(path, page(results, view, out_dir, fault))
+    stale = out_dir / "report-error.txt"  # left by an earlier run whose report failed
+    if stale.exists():
+        stale.unlink()
+    return path
+
+
 def render(results: dict[str, Any], context: dict[str, Any], out_dir: Path) -> Path:
-    """Write ``report.html`` (and the checkoff sheet and the data to re-render them).
+    """Write ``report.html`` (the report alone: :func:`grader.pages.write_pages` adds the sheet).
 
     Args:
         results: The results document.
@@ -556,32 +503,8 @@ def render(results: dict[str, Any], context: dict[str, Any], out_dir: Path) -> P
     Returns:
         The report's path.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     context = context or {}
-    fault = context.get("fault")
-    if fault is None and (results.get("extra_data") or {}).get("grader_fault"):
-        fault = "\n".join((results.get("extra_data") or {}).get("grader_traceback") or []) or str(
-            results.get("output", ""))
-    view: dict[str, Any] = {} if fault else context_view(results, context)
-    _write(out_dir / REPORT_DATA, json.dumps(_jsonable(view), allow_nan=False))
-    if not fault:
-        try:
-            from grader.checkoff.questions import run_facts
-            from grader.checkoff.sheet import write_sheet
-
-            facts = run_facts(results, context)
-            _write(out_dir / CHECKOFF_DATA, json.dumps(_jsonable(facts), allow_nan=False))
-            if context.get("sources") and not context.get("public_only"):
-                write_sheet(results, facts, context["sources"], out_dir)
-        except GraderError as exc:
-            (out_dir / "checkoff-error.txt").write_text(str(exc), encoding="utf-8")
-    path = out_dir / "report.html"
-    _write(path, page(results, view, out_dir, fault))
-    stale = out_dir / "report-error.txt"  # left by an earlier run whose report failed
-    if stale.exists():
-        stale.unlink()
-    return path
+    return write_report(results, view_of(results, context), out_dir, fault_of(results, context))
 
 
 def rerender(out_dir: Path) -> Path:
@@ -611,7 +534,7 @@ def rerender(out_dir: Path) -> Path:
         fault = "\n".join(extra.get("grader_traceback") or []) or str(results.get("output", ""))
     view["deductions_src"] = _merge_deductions(results, view.get("deductions_src") or [])
     path = out_dir / "report.html"
-    _write(path, page(results, view, out_dir, fault))
+    write(path, page(results, view, out_dir, fault))
     return path
 
 
