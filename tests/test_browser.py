@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -30,7 +31,7 @@ def browser():
 def pages(tmp_path_factory):
     root = tmp_path_factory.mktemp("pages")
     out = {}
-    for scenario in ("reference", "crash", "skeleton"):
+    for scenario in ("reference", "crash", "skeleton", "fail_cylinders"):
         results, context = build(scenario)
         write_pages(results, context, root / scenario)
         out[scenario] = root / scenario
@@ -90,6 +91,25 @@ def test_checkoff_sheet_loads_clean(browser, pages, scenario, tmp_path):
     clean(load, path.resolve().as_uri())
     assert "Map of the code" in load.text and "Questions" in load.text
     not_blank(browser, load.png, tmp_path / f"checkoff-{scenario}.png")
+
+
+def test_report_of_lost_cylinders_shows_the_frames(browser, pages, tmp_path):
+    path = pages["fail_cylinders"] / "report.html"
+    assert path.stat().st_size < 6_000_000
+    load = browser.load(path, scale=0.5)
+    clean(load, path.resolve().as_uri())
+    assert "What cost points" in load.text and "missed the green cylinder" in load.text
+    ev = browser.call("Runtime.evaluate", returnByValue=True, expression=(
+        "JSON.stringify(Array.from(document.images).map(i => "
+        "[i.complete, i.naturalWidth, i.getBoundingClientRect().top]))"))
+    imgs = json.loads(ev["result"]["value"])
+    # The worst frame on the first screen, then one picture per frame that lost points.
+    assert len(imgs) == 4 and all(done and w == 640 for done, w, _ in imgs), imgs
+    assert imgs[0][2] < 900, "the worst frame is not on the first screen"
+    not_blank(browser, load.png, tmp_path / "report-lost-cylinders.png")
+    top = png_pixels(load.png)[: 450]  # the first screen, at scale 0.5
+    dark = (top.astype(int).sum(axis=2) < 120).mean()
+    assert dark > 0.02, "no picture is visible on the first screen"
 
 
 def test_report_fits_a_phone(browser, pages, tmp_path):
