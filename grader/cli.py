@@ -20,6 +20,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str, str]] = {
     ("checkoff", "record"): ("grader.checkoff.record", "cli_record", "store the TA's checkoff"),
     ("fixtures", "make"): ("grader.recordings.generate", "cli_make", "generate recordings"),
     ("truth", "make"): ("grader.recordings.truthmake", "cli_truth_make", "truth from the reference"),
+    ("truth", "review"): ("grader.truthreview", "cli_truth_review", "picture the truth, flag doubts"),
     ("build", "student"): ("grader.build", "cli_build_student", "build the student edition"),
     ("gradescope", "build"): ("grader.gradescope", "cli_gradescope_build", "build autograder.zip"),
 }
@@ -71,6 +72,10 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("recording")
         p.add_argument("--topic", default="/oakd/points")
         p.add_argument("--force", action="store_true", help="overwrite an existing sidecar")
+    elif path == ("truth", "review"):
+        p.add_argument("recording")
+        p.add_argument("--topic", default="/oakd/points")
+        p.add_argument("--out", default=None, help="the page (default RECORDING.truth-review.html)")
     elif path == ("build", "student"):
         p.add_argument("--out", required=True)
     elif path == ("gradescope", "build"):

@@ -28,6 +28,7 @@ class GradedRecording:
 
     truth: RecordingTruth
     frames_dir: Path
+    fix: Any = None  # recordings.truthfix.Applied: what NAME.truth-fix.yaml changed, if any
 
 
 def _frame_root(opts: GradeOptions) -> Path:
@@ -66,13 +67,13 @@ def load_recording(
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
     from grader.recordings.reader import read_clouds
-    from grader.recordings.truth import load_truth
+    from grader.recordings.truthfix import load_fixed_truth
 
-    truth = load_truth(truth_path) if truth_path else None
+    truth, fix = load_fixed_truth(truth_path) if truth_path else (None, None)
     frames_dir = cached_frames(path, frame_root, topic)
     cached = load_parsed(name, path, topic, truth, truth_path, parsed_root(frame_root))
     if cached is not None:
-        return GradedRecording(cached, frames_dir)
+        return GradedRecording(cached, frames_dir, fix)
     by_stamp = truth.by_stamp() if truth else {}
     frames = []
     for msg in read_clouds(path, topic):
@@ -86,7 +87,7 @@ def load_recording(
             progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
     rec = RecordingTruth(name, str(path), frames)
     save_parsed(rec, path, topic, truth_path, parsed_root(frame_root))
-    return GradedRecording(rec, frames_dir)
+    return GradedRecording(rec, frames_dir, fix)
 
 
 def _student_source(root: Path, rel: str) -> str:
@@ -468,7 +469,8 @@ class Pipeline:
                 "candidates": self.located.candidates,
             }
         meta["recordings"] = {
-            n: {"path": r.truth.path, "frames": len(r.truth.frames)}
+            n: {"path": r.truth.path, "frames": len(r.truth.frames),
+                **({"truth_fix": r.fix.to_dict()} if r.fix is not None else {})}
             for n, r in self.recordings.items()
         }
         if self.evidence is not None:

@@ -19,6 +19,7 @@ from grader.evidence import FrameTruth, RecordingTruth
 from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud
 from grader.recordings.truth import Truth
+from grader.recordings.truthfix import fix_path_for
 
 FORMAT = "parsed-cache/1"
 
@@ -33,6 +34,9 @@ def _key(path: Path, topic: str, truth_path: Path | None) -> str:
     h.update(FORMAT.encode())
     if truth_path is not None:
         h.update(Path(truth_path).read_bytes())
+        fix = fix_path_for(Path(truth_path))  # a changed fix changes the truth and the labels
+        if fix.is_file():
+            h.update(b"truth-fix\0" + fix.read_bytes())
     # Labels depend on the labeller's code: a change there must not reuse stale labels.
     h.update(Path(__file__).with_name("labels.py").read_bytes())
     return h.hexdigest()
