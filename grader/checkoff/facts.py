@@ -8,6 +8,8 @@ from typing import Any
 
 from ast_grep_py import SgNode, SgRoot
 
+from grader.checkoff.hueband import HUE_NAMES, read_bands
+
 # Pipeline roles in the order a TA walks the code; a function takes the first role whose
 # words its name contains (students rename methods: publish_viz -> publish, helpers added).
 ROLES: list[tuple[str, tuple[str, ...]]] = [
@@ -36,7 +38,7 @@ ROLE_CHECKS = {
 }
 _POINT_NAMES = {"pts", "points", "cloud", "xyz", "colors", "colours", "pc", "data", "raw_data",
                 "point_list", "cloud_points", "normals", "rgb", "candidates", "remaining"}
-_HUE_NAMES = {"h", "hue", "H", "h_deg", "hue_deg", "hh", "mean_h", "mean_hue", "avg_h"}
+_HUE_NAMES = set(HUE_NAMES)
 _NUM = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?:e-?\d+)?(?![\w.])")
 
 
@@ -92,7 +94,7 @@ class Facts:
     ransac: dict[str, dict[str, Any]] = field(default_factory=dict)  # plane / cylinder
     axis_lines: list[Ref] = field(default_factory=list)
     center_lines: list[Ref] = field(default_factory=list)
-    hue_tests: list[dict[str, Any]] = field(default_factory=list)  # {ref, numbers}
+    hue_tests: list[dict[str, Any]] = field(default_factory=list)  # {ref, numbers, bands}
     voxel: dict[str, Any] = field(default_factory=dict)  # {how, refs}
     box: dict[str, Any] = field(default_factory=dict)  # {min, max, refs}
     cv2_hsv: Ref | None = None
@@ -303,7 +305,46 @@ def _loops(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> Non
                             else "for loop"})
 
 
+# Parents through which a hue comparison is still part of one condition: `h < 20 or h >= 335`,
+# `(h > 300) & (h < 345)`, `not (...)`, `np.logical_or(..., ...)`.
+_CONDITION = {"boolean_operator", "parenthesized_expression", "not_operator", "unary_operator"}
+
+
+def _condition(node: SgNode) -> SgNode:
+    """The whole condition a hue comparison is part of."""
+    while True:
+        p = node.parent()
+        if p is None:
+            return node
+        kind = p.kind()
+        if kind == "binary_operator":
+            op = p.field("operator")
+            if op is None or op.text() not in ("&", "|"):
+                return node
+        elif kind == "argument_list":
+            call = p.parent()
+            fn = call.field("function") if call is not None and call.kind() == "call" else None
+            if fn is None or fn.text().rsplit(".", 1)[-1] not in ("logical_and", "logical_or"):
+                return node
+            p = call
+        elif kind not in _CONDITION:
+            return node
+        node = p
+
+
+def _has_else(cond: SgNode) -> bool:
+    """Whether hues the condition rejects still reach a branch (an ``else``, ``x if c else y``)."""
+    p = cond.parent()
+    if p is not None and p.kind() == "conditional_expression":
+        return True
+    if p is not None and p.kind() == "elif_clause":
+        p = p.parent()
+    return p is not None and p.kind() == "if_statement" and any(
+        c.kind() == "else_clause" for c in p.children())
+
+
 def _hue(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> None:
+    seen: dict[tuple[int, int], dict[str, Any]] = {}
     for node in root.find_all(kind="comparison_operator"):
         t = node.text()
         names = set(re.findall(r"[A-Za-z_]\w*", t))
@@ -319,13 +360,17 @@ def _hue(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> None:
         nums = [n for n in nums if 1.0 < n <= 360.0]
         if not nums:
             continue
-        ref = _ref(rel, node, lines)
-        prev = facts.hue_tests[-1] if facts.hue_tests else None
-        if prev is not None and prev["ref"].file == rel and prev["ref"].line == ref.line:
-            prev["numbers"] += nums  # `h < 10 or h > 160` is one test on one line
-        else:
-            facts.hue_tests.append({"ref": ref, "numbers": nums,
-                                    "function": enc.qualname if enc else None})
+        cond = _condition(node)
+        r = cond.range()
+        key = (r.start.index, r.end.index)
+        if key in seen:
+            seen[key]["numbers"] += nums  # `h < 10 or h > 160` is one test
+            continue
+        # The hues this condition accepts; None when its literals do not settle it.
+        seen[key] = {"ref": _ref(rel, cond, lines), "numbers": nums,
+                     "function": enc.qualname if enc else None,
+                     "bands": read_bands(cond.text()), "has_else": _has_else(cond)}
+        facts.hue_tests.append(seen[key])
 
 
 def _body_lines(f: Function, parsed) -> list[tuple[int, str]]:

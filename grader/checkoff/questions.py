@@ -14,6 +14,7 @@ import yaml
 
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
+from grader.checkoff.hueband import contains, describe
 
 QUOTE = 72  # characters of a code line quoted in a question
 PIPELINE_ROLES = ("box", "voxel", "normals", "plane", "cluster", "cylinder", "hsv", "classify")
@@ -79,6 +80,33 @@ def _iters_for(w: float, s: int, p: float = 0.999) -> str:
     if q >= 1:
         return "1"
     return str(math.ceil(math.log(1 - p) / math.log(1 - q)))
+
+
+def _hue_band(tests: list[dict[str, Any]], h: float, vals: dict[str, Any],
+              refs: dict[str, Ref]) -> str:
+    """What the code's hue tests do with a measured hue, saying only what the code settles.
+
+    Args:
+        tests: ``Facts.hue_tests`` (each with ``bands``: accepted hues, or None when unread).
+        h: The measured hue, in the code's units.
+        vals: Question values (the ``hue`` place is moved to the band that holds ``h``).
+        refs: Named code places.
+
+    Returns:
+        A sentence for the question, or "" when nothing about it can be said truly.
+    """
+    first = tests[0]["ref"]
+    for t in tests:
+        if t.get("bands") is not None and contains(t["bands"], h):
+            _put_ref(vals, refs, "hue", t["ref"])
+            return (f"Your hue test on line {t['ref'].line} (`{quote(t['ref'].text)}`) accepts "
+                    f"it: hue {describe(t['bands'])}.")
+    if all(t.get("bands") is not None and not t.get("has_else") for t in tests):
+        return (f"None of your hue tests accepts it; your first hue test is line {first.line} "
+                f"(`{quote(first.text)}`), which accepts hue {describe(tests[0]['bands'])}.")
+    # A bound in a variable, arithmetic on the hue, an `else` that takes the rest: the code
+    # alone does not say the hue goes unlabelled.
+    return ""
 
 
 def _put_ref(vals: dict[str, Any], refs: dict[str, Ref], key: str, ref: Ref) -> None:
@@ -155,21 +183,7 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
                 vals["hue_measured"] += f" (OpenCV 8-bit units: {h:.0f})"
             vals["sat_measured"] = f"{pick['s']:.2f}"
             vals["val_measured"] = f"{pick['v']:.2f}"
-            band = None
-            for t in facts.hue_tests:
-                nums = t["numbers"]
-                if len(nums) >= 2 and min(nums) <= h < max(nums):
-                    band = t
-                    break
-            if band is not None:
-                _put_ref(vals, refs, "hue", band["ref"])
-                vals["hue_band"] = (f"That falls between {min(band['numbers']):g} and "
-                                    f"{max(band['numbers']):g}, the test on line {band['ref'].line} "
-                                    f"(`{quote(band['ref'].text)}`).")
-            else:
-                vals["hue_band"] = (f"None of your two-sided hue bands contains it; your first hue "
-                                    f"test is line {facts.hue_tests[0]['ref'].line} "
-                                    f"(`{quote(facts.hue_tests[0]['ref'].text)}`).")
+            vals["hue_band"] = _hue_band(facts.hue_tests, h, vals, refs)
     if facts.cv2_hsv is not None:
         _put_ref(vals, refs, "cv2", facts.cv2_hsv)
     if facts.kdtree:

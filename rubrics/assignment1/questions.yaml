@@ -101,7 +101,7 @@ questions:
   - id: hue_thresholds
     topic: Semantic labelling
     priority: 5
-    needs: [hue_line, hue_text, hue_color, hue_measured, hue_band]
+    needs: [hue_line, hue_text, hue_color, hue_measured]  # hue_band may be "": asked without it
     refs: [hue]
     ask: >-
       The {hue_color} cylinder's points have a mean hue of {hue_measured} (S {sat_measured}, V

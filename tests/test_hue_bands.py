@@ -1,0 +1,116 @@
+"""Hue bands read off real code, and the hue question true of the code it cites."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from grader.checkoff.facts import extract_facts
+from grader.checkoff.hueband import contains, describe, read_bands
+from grader.checkoff.questions import build_questions, load_bank
+from grader.resources import rubrics_dir
+
+BANK = load_bank(rubrics_dir() / "assignment1" / "questions.yaml")
+INF = math.inf
+
+
+@pytest.mark.parametrize("text, inside, outside", [
+    ("if hue < 20.0 or hue >= 335.0:", [0, 19.9, 335, 339, 359], [20, 100, 334.9]),  # wrapped
+    ("h >= 335", [335, 350], [334, 0]),  # one-sided
+    ("20 > h", [0, 19], [20, 30]),  # one-sided, hue on the right
+    ("elif 35 <= h < 85:", [35, 84.9], [34.9, 85]),  # chained
+    ("0 <= h < 20 or 335 <= h <= 360", [0, 10, 340, 360], [20, 200]),  # two chained, wrapped
+    ("(h > 300) & (h < 345)", [301, 344], [300, 345]),  # NumPy mask
+    ("(hsv[:, 0] < 15) | (hsv[:, 0] > 165)", [0, 170], [15, 100, 165]),
+    ("np.logical_or(h < 10, h > 160)", [5, 170], [10, 100]),
+    ("h > 90 and h < 150 and s > 0.3", [100], [90, 150]),  # saturation is not a hue bound
+    ("not (20 <= h < 335)", [10, 335, 340], [20, 200]),
+    ("float(mean_h) < 30", [29], [30]),
+])
+def test_bands_read_as_the_code_reads_them(text, inside, outside):
+    bands = read_bands(text)
+    assert bands is not None, text
+    for h in inside:
+        assert contains(bands, h), (text, h, bands)
+    for h in outside:
+        assert not contains(bands, h), (text, h, bands)
+
+
+@pytest.mark.parametrize("text", [
+    "hue < self.red_hi or hue >= self.red_lo",  # bounds the code does not settle
+    "h < 20 or s < 0.1",  # something besides the hue accepts
+    "abs(h - 340) < 20",  # arithmetic on the hue
+    "h == 0",
+    "h < RED_MAX",
+])
+def test_unsettled_conditions_are_not_read(text):
+    assert read_bands(text) is None
+
+
+def test_bands_in_words():
+    assert describe(read_bands("hue < 20.0 or hue >= 335.0")) == "below 20 or from 335 up"
+    assert describe(read_bands("35 <= h <= 85")) == "from 35 to 85"
+    assert describe(read_bands("h > 35 and h < 85")) == "above 35 to below 85"
+    assert read_bands("h < 30 or h < 50") == [(-INF, 50.0, False, False)]  # merged
+
+
+def node(classify: str) -> dict[str, str]:
+    body = "\n".join("    " + ln for ln in classify.strip().splitlines())
+    return {"node.py": f"import numpy as np\n\n\ndef classify_color(rgb):\n    hue = rgb[0]\n{body}\n"}
+
+
+def hue_question(src: dict[str, str], h: float = 339.0) -> str:
+    run = {"cylinder_colors": [{"color": "red", "h": h, "s": 0.2, "v": 0.7}]}
+    qs = build_questions(extract_facts(src, "node.py"), run, BANK, src)
+    (q,) = [q for q in qs if q.id == "hue_thresholds"]
+    return q.text
+
+
+def test_a_wrapped_band_that_accepts_the_hue_is_said_to():
+    """The real submission's line: red 339° is accepted by `hue >= 335.0`."""
+    text = hue_question(node('''
+if hue < 20.0 or hue >= 335.0:
+    return "red"
+if 90.0 <= hue < 150.0:
+    return "green"
+return None
+'''))
+    assert "None of" not in text
+    assert "line 6 (`if hue < 20.0 or hue >= 335.0:`) accepts it: hue below 20 or from 335 up" in text
+
+
+def test_a_one_sided_chain_names_the_test_that_takes_it():
+    text = hue_question(node('''
+if hue >= 300:
+    return "red"
+if hue < 60:
+    return "yellow"
+return None
+'''), h=339.0)
+    assert "line 6 (`if hue >= 300:`) accepts it: hue from 300 up" in text
+
+
+def test_a_band_that_misses_the_hue_says_so_truly():
+    text = hue_question(node('''
+if 0 <= hue < 20:
+    return "red"
+if 90 <= hue < 150:
+    return "green"
+return None
+'''))
+    assert "None of your hue tests accepts it; your first hue test is line 6" in text
+    assert "accepts hue from 0 to below 20" in text
+
+
+@pytest.mark.parametrize("classify", [
+    # Bounds in variables: where 339° lands is not in the code.
+    'if hue >= RED_LO or hue < 20:\n    return "red"\nreturn None',
+    # An else takes what the tests reject: "none accepts it" would mislead.
+    'if 90 <= hue < 150:\n    return "green"\nelif 200 <= hue < 260:\n    return "blue"\n'
+    'else:\n    return "red"',
+])
+def test_without_a_premise_the_question_is_asked_plainly(classify):
+    text = hue_question(node(classify))
+    assert "None of" not in text and "accepts it" not in text
+    assert text.startswith("The red cylinder's points have a mean hue of 339°")
