@@ -34,7 +34,7 @@ class BuildError(GraderError):
 class Withheld:
     """What the student edition must not hold."""
 
-    checks: set[str] = field(default_factory=set)  # rubric check ids with public: false
+    checks: set[str] = field(default_factory=set)  # public: false, and not self_check
     recordings: set[str] = field(default_factory=set)  # hidden recordings by name
     reference: bool = True
 
@@ -47,7 +47,8 @@ def withheld(rubrics: Path) -> Withheld:
         w.recordings |= {str(r) for r in doc.get("hidden_recordings") or []}
         for cat in (doc.get("categories") or {}).values():
             for chk in cat.get("checks") or []:
-                if not chk.get("public", True):
+                # A self_check check runs in the student's `grader check`, so it ships.
+                if not chk.get("public", True) and not chk.get("self_check"):
                     w.checks.add(str(chk["id"]))
     return w
 

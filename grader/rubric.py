@@ -25,6 +25,9 @@ class CheckSpec:
     name: str
     points: float
     public: bool = True
+    # Hidden from the graded results until published, yet run by `grader check` on the public
+    # recordings (the pink bonus: the assignment announces it, so the student may see it work).
+    self_check: bool = False
     params: dict[str, Any] = field(default_factory=dict)
 
 
@@ -133,6 +136,7 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
                 name=str(chk.get("name", chk["id"])),
                 points=float(_need(chk, "points", path, f"check {chk.get('id')}: ")),
                 public=bool(chk.get("public", True)),
+                self_check=bool(chk.get("self_check", False)),
                 params=dict(chk.get("params") or {}),
             )
             total += spec.points

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from pathlib import Path
 from typing import Any, TextIO
@@ -15,6 +16,7 @@ from grader.rubric import Rubric, RubricError, load_rubric
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 OUTPUT_LINES = 8  # lines of each failed check's explanation printed
+FRAME_LINES = 5  # frames that lost points named under the report's path
 
 # What to look at first when a check fails; the check's own output says what was measured.
 HINTS = {
@@ -51,12 +53,15 @@ def hidden_recordings(rubric: Rubric) -> list[str]:
 def public_rubric(rubric: Rubric) -> Rubric:
     """The rubric as the self-check runs it: public checks and public recordings only.
 
-    A category left without checks is dropped, so nothing names what the real grade hides.
+    A check marked ``self_check`` runs too, as a public one (the graded results keep it hidden
+    until published). A category left without checks is dropped, so nothing names what the
+    real grade hides.
     """
     hidden = set(hidden_recordings(rubric))
     cats = []
     for cat in rubric.categories:
-        checks = [c for c in cat.checks if c.public]
+        checks = [c if c.public else dataclasses.replace(c, public=True)
+                  for c in cat.checks if c.public or c.self_check]
         if checks:
             cats.append(dataclasses.replace(cat, checks=checks,
                                             max_score=sum(c.points for c in checks)))
@@ -66,7 +71,7 @@ def public_rubric(rubric: Rubric) -> Rubric:
 
 def public_rubric_doc(doc: dict[str, Any]) -> dict[str, Any]:
     """A rubric YAML document with hidden checks, emptied categories and hidden recordings
-    removed (what the student edition ships).
+    removed (what the student edition ships); ``self_check`` checks stay, as public ones.
 
     Args:
         doc: The parsed rubric YAML.
@@ -80,11 +85,18 @@ def public_rubric_doc(doc: dict[str, Any]) -> dict[str, Any]:
     out["recordings"] = [r for r in doc.get("recordings") or [] if r not in hidden]
     cats = {}
     for cat_id, cat in (doc.get("categories") or {}).items():
-        checks = [c for c in cat.get("checks") or [] if c.get("public", True)]
+        checks = [_as_public(c) for c in cat.get("checks") or []
+                  if c.get("public", True) or c.get("self_check")]
         if checks:
             cats[cat_id] = {**cat, "checks": checks,
                             "max_score": sum(float(c["points"]) for c in checks)}
     out["categories"] = cats
+    return out
+
+
+def _as_public(chk: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in chk.items() if k != "self_check"}
+    out["public"] = True
     return out
 
 
@@ -107,7 +119,8 @@ def print_check_summary(results: dict[str, Any], rubric: Rubric, stream: TextIO)
             continue
         got = sum(float(t.get("score", 0)) for t in items)
         top = sum(float(t.get("max_score", 0)) for t in items)
-        w(f"\n{cat.title}: {got:g} / {top:g}\n")
+        bonus = " (bonus)" if cat.bonus and "bonus" not in cat.title.lower() else ""
+        w(f"\n{cat.title}{bonus}: {got:g} / {top:g}\n")
         for t in items:
             ok = t.get("status") == "passed"
             w(f"  [{'pass' if ok else 'FAIL'}] {t['name']} ({t['score']:g}/{t['max_score']:g})\n")
@@ -125,6 +138,36 @@ def print_check_summary(results: dict[str, Any], rubric: Rubric, stream: TextIO)
                 w(f"      Hint: {hint}.\n")
     for d in results.get("extra_data", {}).get("deductions", []):
         w(f"\nDeduction: {d.get('points', 0):g} — {d.get('reason', '')}\n")
+
+
+def print_frames(out: Path, stream: TextIO, shown: int = FRAME_LINES) -> None:
+    """Say what the report pictures: every frame as the camera saw it, those that cost first.
+
+    Args:
+        out: The self-check's output folder (its ``report-data.json`` lists the pictures).
+        stream: Where to print.
+        shown: Frames that lost points listed by name.
+    """
+    from grader.report.render import REPORT_DATA
+
+    try:
+        pics = json.loads((out / REPORT_DATA).read_text("utf-8")).get("pictures") or {}
+    except (OSError, ValueError, AttributeError):
+        return
+    lost, rest = pics.get("lost") or [], pics.get("rest") or []
+    if not (lost or rest):
+        return
+    stream.write(f"         {len(lost) + len(rest)} frame(s) pictured as your camera saw them, "
+                 "with the truth, your markers and what you removed drawn on")
+    if not lost:
+        stream.write("; none lost points.\n")
+        return
+    stream.write(f"; {len(lost)} lost points (worst first):\n")
+    for p in lost[:shown]:
+        why = (p.get("why") or [""])[0]
+        stream.write(f"           {p.get('recording')} frame {p.get('frame')}: {why}\n")
+    if len(lost) > shown:
+        stream.write(f"           (and {len(lost) - shown} more in the report)\n")
 
 
 def cli_check(args: argparse.Namespace) -> int:
@@ -160,15 +203,18 @@ def cli_check(args: argparse.Namespace) -> int:
             if line.startswith(("Your node", "The run")):
                 stream.write(line + "\n")
         print_check_summary(res, rubric, stream)
-    public_total = sum(c.points for c in rubric.checks(public_only=True))
+    public_total = sum(c.points for cat in rubric.categories if not cat.bonus for c in cat.checks)
+    bonus_total = sum(c.points for cat in rubric.categories if cat.bonus for c in cat.checks)
     nrec = len(extra.get("recordings") or {})
     stream.write(
-        f"\nPublic checks: {res.get('score', 0):g} of {public_total:g} points, on {nrec} "
-        "bundled recording(s).\nThis is a self-check, not your grade: the real grade runs more "
-        "checks, on more recordings, with the reference's timing.\n"
+        f"\nPublic checks: {res.get('score', 0):g} of {public_total:g} points"
+        + (f" (+{bonus_total:g} bonus)" if bonus_total else "")
+        + f", on {nrec} bundled recording(s).\nThis is a self-check, not your grade: the real "
+        "grade runs more checks, on more recordings, with the reference's timing.\n"
     )
     report = out / "report.html"
     stream.write(f"results: {graded.results_path}\n")
     if report.exists():
         stream.write(f"report:  {report}\n")
+        print_frames(out, stream)
     return EXIT_FAULT if graded.grader_fault else EXIT_OK

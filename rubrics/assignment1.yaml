@@ -128,7 +128,8 @@ categories:
       - id: pink
         name: Pink cylinder labelled pink
         points: 1
-        public: false
+        public: false      # hidden in the graded results until published ...
+        self_check: true   # ... but `grader check` runs it on the public rgbd_bag_2
         params: {fraction: 0.70, match_distance: 0.10, min_visible_points: 200}
 
 deductions:

@@ -14,14 +14,14 @@ import yaml
 from batch_cases.cases import ROOT, sources
 
 
-def data_root(tmp: Path, timing: bool = False) -> Path:
+def data_root(tmp: Path, timing: bool = False, public: str = "rgbd_bag_0") -> Path:
     """A grader data folder like the student edition's: no reference, a hidden recording named."""
     data = tmp / "data"
     (data / "rubrics" / "assignment1").mkdir(parents=True)
     for f in (ROOT / "rubrics" / "assignment1").iterdir():
         shutil.copy2(f, data / "rubrics" / "assignment1" / f.name)
     doc = yaml.safe_load((ROOT / "rubrics" / "assignment1.yaml").read_text("utf-8"))
-    doc["recordings"] = ["rgbd_bag_0", "stress_wall"]
+    doc["recordings"] = [public, "stress_wall"]
     doc["hidden_recordings"] = ["stress_wall"]
     if not timing:
         doc["timing"] = {}
@@ -64,10 +64,14 @@ def test_self_check_of_the_skeleton(skeleton_check: dict) -> None:
     assert "on 1 bundled recording(s)" in text
     doc = json.loads((out / "results.json").read_text("utf-8"))
     assert doc["extra_data"]["grader_fault"] is False
-    # Hidden: no hidden check, no hidden recording, in the output or the results.
+    # Hidden: no hidden recording in the output or the results; the pink bonus (self_check)
+    # is shown, and on a recording without the pink cylinder it says there is nothing to judge.
     everything = text + json.dumps(doc)
-    assert "Pink" not in everything and "pink" not in {t["tags"][-1] for t in doc["tests"]}
     assert "stress_wall" not in everything
+    assert "\nPink cylinder (bonus): 0 / 1\n" in text
+    assert "No recording checked here shows the pink cylinder" in text
+    assert "(+1 bonus), on 1 bundled recording(s)" in text
+    assert not [r for r in doc["extra_data"]["review"] if r.get("item") == "pink"]
     assert list(doc["extra_data"]["recordings"]) == ["rgbd_bag_0"]
     assert all(t["visibility"] == "visible" for t in doc["tests"])
     assert (out / "report.html").exists() or (out / "report-error.txt").exists()
@@ -84,6 +88,33 @@ def test_self_check_passes_more_on_the_reference(skeleton_check: dict) -> None:
     ref = json.loads((tmp / "ref-out" / "results.json").read_text())["score"]
     skel = json.loads((skeleton_check["out"] / "results.json").read_text())["score"]
     assert ref > skel
+
+
+def test_self_check_judges_the_pink_bonus_and_pictures_every_frame(tmp_path: Path) -> None:
+    """On the public rgbd_bag_2 the reference earns the pink bonus; the report pictures it all."""
+    data = data_root(tmp_path, public="rgbd_bag_2")
+    sub = tmp_path / "cylinder_node.py"
+    sub.write_text(sources()["good"], "utf-8")
+    proc = check(tmp_path, str(sub), data=data)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "[pass] Pink cylinder labelled pink (1/1)" in proc.stdout, proc.stdout
+    assert "stress_wall" not in proc.stdout
+    out = tmp_path / "grader-check"
+    doc = json.loads((out / "results.json").read_text("utf-8"))
+    (pink,) = [t for t in doc["tests"] if t["tags"][-1] == "pink"]
+    assert pink["visibility"] == "visible" and pink["score"] == 1
+    frames = doc["extra_data"]["recordings"]["rgbd_bag_2"]["frames"]
+    html = (out / "report.html").read_text("utf-8")
+    assert html.count('<img src="data:image/jpeg;base64,') >= frames
+    assert f"{frames} frame(s) pictured as your camera saw them" in proc.stdout
+
+
+def test_self_check_lists_the_frames_that_lost_points(skeleton_check: dict) -> None:
+    """The skeleton finds no cylinder: every frame showing one lost points, named by the check."""
+    text = skeleton_check["proc"].stdout
+    assert "frame(s) pictured as your camera saw them" in text
+    assert "lost points (worst first):" in text
+    assert "rgbd_bag_0 frame " in text and "missed the green cylinder at x " in text
 
 
 def test_missing_path_is_a_usage_error(tmp_path: Path) -> None:

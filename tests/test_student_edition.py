@@ -45,7 +45,16 @@ def student_venv(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_rubric_withholds_something() -> None:
     # Otherwise the tests below could not fail.
-    assert HIDDEN.checks and HIDDEN.recordings
+    assert HIDDEN.recordings
+    # The pink bonus is hidden in the graded results but runs in the self-check, so it ships.
+    assert "pink" not in HIDDEN.checks
+
+
+def test_withheld_checks_are_the_hidden_ones_not_run_by_the_self_check(tmp_path: Path) -> None:
+    (tmp_path / "r.yaml").write_text(yaml.safe_dump({"categories": {"c": {"checks": [
+        {"id": "shown", "points": 1}, {"id": "secret", "points": 1, "public": False},
+        {"id": "bonus", "points": 1, "public": False, "self_check": True}]}}}))
+    assert withheld(tmp_path).checks == {"secret"}
 
 
 def test_wheel_holds_none_of_the_withheld(wheel: Path) -> None:
@@ -60,11 +69,13 @@ def test_wheel_holds_none_of_the_withheld(wheel: Path) -> None:
             assert f'@register("{cid}")' not in checks and f"@register('{cid}')" not in checks
         # ... while the public ones are all there.
         assert '@register("box_filter")' in checks and '@register("color_labels")' in checks
+        assert '@register("pink")' in checks  # self_check: the student's `grader check` runs it
         rubric = yaml.safe_load(zf.read("grader/_data/rubrics/assignment1.yaml"))
         ids = [c["id"] for cat in rubric["categories"].values() for c in cat["checks"]]
         assert ids and not set(ids) & HIDDEN.checks
         assert all(c.get("public", True) for cat in rubric["categories"].values()
                    for c in cat["checks"])
+        assert "pink" in ids and "self_check" not in json.dumps(rubric)
         assert "hidden_recordings" not in rubric and "questions" not in rubric
         assert not set(rubric["recordings"]) & HIDDEN.recordings
         for rec in rubric["recordings"]:
@@ -123,7 +134,7 @@ def test_installed_edition_self_checks_without_the_reference(student_venv: Path,
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "the real grade runs more checks" in proc.stdout
     doc = json.loads((tmp_path / "grader-check" / "results.json").read_text())
-    assert "pink_bonus" not in doc["extra_data"]["categories"]
+    assert "pink_bonus" in doc["extra_data"]["categories"]  # shown on the public recordings
 
 
 @pytest.mark.slow

@@ -516,6 +516,13 @@ def pink(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         "labelled_pink": labelled,
         "labels": rows,
     }
+    if frames_with_pink == 0 and ctx.public_only:
+        # A self-check on recordings without the pink cylinder: nothing for anyone to look at.
+        return CheckResult(
+            "pink", "pink_bonus", name, 0.0, max_score,
+            f"{measured}\nNo recording checked here shows the pink cylinder: nothing to judge.",
+            details,
+        )
     if frames_with_pink == 0:
         review.append({"item": "pink", "why": "no graded frame shows the pink cylinder"})
         return CheckResult(

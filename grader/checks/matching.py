@@ -512,7 +512,8 @@ def frame_table(fm: FrameMatch, public_only: bool = False) -> dict[str, Any]:
             }
             for c, e in zip(fm.truth, fm.eligible, strict=True)
         ]
-        out["misses"] = fm.misses
+    # Indices only: the self-check's pictures draw the (public) truth and mark these missed.
+    out["misses"] = fm.misses
     out["false_positives"] = fm.false_positives
     if fm.error:
         out["error"] = fm.error

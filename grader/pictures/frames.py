@@ -239,7 +239,19 @@ def _xz(c: dict[str, Any]) -> str:
         return "an unknown place"
 
 
-def frame_faults(results: dict[str, Any]) -> dict[tuple[str, int], list[tuple[float, str]]]:
+def _truth_rows(truths: dict[str, RecordingTruth] | None, rec: str, frame: int
+                ) -> list[dict[str, Any]]:
+    # The self-check's details leave the truth out; the recording's own truth fills it in.
+    rt = (truths or {}).get(rec)
+    ft = next((f for f in rt.frames if f.index == frame), None) if rt else None
+    if ft is None or ft.truth is None:
+        return []
+    return [{"color": c.color, "x": float(c.center[0]), "z": float(c.center[2])}
+            for c in ft.truth.cylinders]
+
+
+def frame_faults(results: dict[str, Any], truths: dict[str, RecordingTruth] | None = None
+                 ) -> dict[tuple[str, int], list[tuple[float, str]]]:
     """Points each frame cost, per check, read from the checks' per-frame details.
 
     A check's lost points are shared among its failing frames in proportion to how much each
@@ -248,6 +260,7 @@ def frame_faults(results: dict[str, Any]) -> dict[tuple[str, int], list[tuple[fl
 
     Args:
         results: The results document.
+        truths: The graded recordings, for details that leave the truth out (a self-check).
 
     Returns:
         ``{(recording, frame): [(points, why), ...]}``.
@@ -265,7 +278,7 @@ def frame_faults(results: dict[str, Any]) -> dict[tuple[str, int], list[tuple[fl
             for f in (info or {}).get("frames") or [] if isinstance(info, dict) else []:
                 if not isinstance(f, dict) or "frame" not in f:
                     continue
-                truth = f.get("truth") or []
+                truth = f.get("truth") or _truth_rows(truths, rec, int(f["frame"]))
                 miss, fps = f.get("misses") or [], f.get("false_positives") or []
                 dets = f.get("detections") or []
                 if f.get("error"):
@@ -309,7 +322,7 @@ def run_pictures(results: dict[str, Any], evidence: RunEvidence | None,
     out: dict[str, list[dict[str, Any]]] = {"lost": [], "rest": []}
     if evidence is None:
         return out
-    faults = frame_faults(results)
+    faults = frame_faults(results, truths)
     details = {str((t.get("extra_data") or {}).get("check") or t.get("name")):
                (t.get("extra_data") or {}).get("details") or {}
                for t in results.get("tests") or [] if isinstance(t, dict)}
