@@ -94,6 +94,20 @@ def test_fix_changes_truth_as_documented(tmp_path):
     assert done.excluded_frames == [1] and len(done.dropped) == 2 and len(done.recoloured) == 1
 
 
+def test_a_correction_that_picks_nothing_is_listed(tmp_path):
+    truth = load_truth(RECORDINGS / "rgbd_bag_2.truth.json")
+    f = tmp_path / "x.truth-fix.yaml"
+    f.write_text("exclude_frames: [99]\ncylinders:\n  - {frame: 0, index: 9, color: red}\n"
+                 "  - {frame: all, was: green, drop: true}\n  - {frame: 0, index: 0, drop: true}\n",
+                 encoding="utf-8")
+    fixed, done = apply_fix(truth, load_fix(f))
+    assert done.unmatched == [f"exclude_frames: frame 99 (the recording has {len(truth.frames)})",
+                              "cylinders entry 1 picks no cylinder",
+                              "cylinders entry 2 picks no cylinder"]  # rgbd_bag_2 has no green
+    assert done.dropped == [f"frame 0 cylinder 0 ({truth.frames[0].cylinders[0].color})"]
+    assert done.to_dict()["unmatched"] == done.unmatched
+
+
 @pytest.mark.parametrize("text, why", [
     ("cylinders: [{frame: 1, color: red}]", "index or was"),
     ("cylinders: [{frame: 1, index: 0}]", "color or drop"),

@@ -66,13 +66,14 @@ class Applied:
     excluded_frames: list[int] = field(default_factory=list)
     recoloured: list[str] = field(default_factory=list)  # "frame 4 cylinder 1: pink -> red"
     dropped: list[str] = field(default_factory=list)  # "frame 5 cylinder 0 (green)"
+    unmatched: list[str] = field(default_factory=list)  # corrections about nothing: typos?
     note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able summary."""
         return {"file": self.file, "excluded_frames": list(self.excluded_frames),
                 "recoloured": list(self.recoloured), "dropped": list(self.dropped),
-                "note": self.note}
+                "unmatched": list(self.unmatched), "note": self.note}
 
 
 def fix_path_for(truth_path: Path) -> Path:
@@ -184,6 +185,16 @@ def apply_fix(truth: Truth, fix: TruthFix) -> tuple[Truth, Applied]:
             kept.append(cyl)
         tf.cylinders = kept
         frames.append(tf)
+    # A correction that picks nothing is most likely a wrong frame or index: say so, since
+    # grading goes on against a truth the TA believes corrected.
+    n_frames = len(truth.frames)
+    done.unmatched += [f"exclude_frames: frame {n} (the recording has {n_frames})"
+                       for n in fix.exclude_frames if n >= n_frames]
+    for k, fx in enumerate(fix.cylinders):
+        if not any(fx.picks(n, j, cyl.color)
+                   for n, tf in enumerate(sorted(truth.frames, key=lambda f: f.stamp_ns))
+                   if n not in fix.exclude_frames for j, cyl in enumerate(tf.cylinders)):
+            done.unmatched.append(f"cylinders entry {k + 1} picks no cylinder")
     return Truth(frames, truth.topic, truth.frame_id, truth.source), done
 
 
