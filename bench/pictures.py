@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -60,23 +61,27 @@ def main() -> None:
     data = frames(args.frames, args.seed)
     cam = fit_camera(data[0][0].cloud)
     why = ["Cylinders: missed the red cylinder at x -0.40, z 1.30"]
-    out = {"input": f"{cam.width}x{cam.height}", "frames": len(data)}
+    out = {"input": f"{cam.width}x{cam.height}", "frames": len(data),
+           "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count()}
     for label, width in (("graded_wide", WIDE), ("graded_thumb", THUMB), ("truth_review", WIDE)):
-        times, sizes = [], []
+        times, cpu, sizes = [], [], []
         for _ in range(args.repeat):
             for ft, fr in data:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 if label == "truth_review":
-                    ov = truth_overlay(ft, ["a flag"])
+                    ov = truth_overlay(ft, ["a flag"], cam)
                 else:
                     ov = graded_overlay(ft, fr, cam, plane_topic="pipeline/stage1_no_planes",
                                         candidate_topic="pipeline/stage3_candidates", box=BOX,
                                         cylinders={"misses": [0]}, why=why, max_width=width)
                 _, w, h, n = encode(ft, ov, cam, width)
                 times.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
                 sizes.append(n)
+        # CPU time beside wall time: on a shared machine the wall clock also counts waiting.
         out[label] = {"ms_per_frame_median": round(float(np.median(times)) * 1000, 1),
                       "ms_per_frame_max": round(float(np.max(times)) * 1000, 1),
+                      "cpu_ms_per_frame_median": round(float(np.median(cpu)) * 1000, 1),
                       "picture": f"{w}x{h}", "kB_median": round(float(np.median(sizes)) / 1024, 1)}
     t0 = time.perf_counter()
     for ft, _ in data:

@@ -148,13 +148,18 @@ def colour_image(cloud: Cloud, cam: Camera, step: int) -> np.ndarray:
         grid = xyz.reshape(cloud.height, cloud.width, 3)[::step, ::step]
         depth = grid[..., 2]
         if cloud.rgb is not None:
-            img = np.asarray(cloud.rgb).reshape(cloud.height, cloud.width, 3)[::step, ::step].copy()
+            rgb = np.ascontiguousarray(cloud.rgb, np.uint8).reshape(cloud.height, cloud.width, 3)
+            # Each pixel's three bytes as one item: slicing copies whole pixels, 3x faster. Always
+            # a copy (step 1 included): the overlays draw on it, never on the cloud.
+            img = rgb.view("V3")[::step, ::step].copy().view(np.uint8)
+            img = img.reshape(depth.shape[0], depth.shape[1], 3)
         else:
             img = _shade(depth)
         with np.errstate(invalid="ignore"):
-            hole = ~(np.isfinite(depth) & (depth > 0))
+            hole = ~((depth > 0) & (depth < np.inf))  # NaN compares false: no depth
         if hole.any():
-            img[hole] = (img[hole] * NO_DEPTH).astype(np.uint8)
+            k = np.uint16(round(NO_DEPTH * 256))
+            img[hole] = ((img[hole].astype(np.uint16) * k) >> 8).astype(np.uint8)
         return np.ascontiguousarray(img)
     img = np.full((small.height, small.width, 3), 24, np.uint8)
     u, v, ok = small.project(xyz)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from grader.checks.common import cell_keys, latest_cloud
+from grader.checks.common import latest_cloud
 from grader.checks.matching import CYLINDER, active_markers, read_label
 from grader.checks.planes import plane_stage_topics
 from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
@@ -171,21 +171,8 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
     truth = ft.truth
     stage = latest_cloud(fr, plane_topic) if fr is not None and plane_topic else None
     if truth is not None and ft.plane_index is not None and stage is not None:
-        idx = _sample(ft, cam, max_width)
-        lab = ft.plane_index[idx]
-        idx, lab = idx[lab >= 0], lab[lab >= 0]
-        xyz = np.asarray(ft.cloud.xyz)[idx]
-        lo, hi = (np.asarray(b, np.float32) for b in box)  # float32: no upcast copies
-        with np.errstate(invalid="ignore"):
-            inside = np.all((xyz >= lo) & (xyz <= hi), axis=1)
-        idx, lab, xyz = idx[inside], lab[inside], xyz[inside]
-        inv = np.float32(1.0 / GRID)
-        kept = np.unique(cell_keys(np.floor(_finite(stage.cloud.xyz) * inv)))
-        keys = cell_keys(np.floor(xyz * inv))
-        present = np.zeros(len(idx), bool)
-        if len(kept):
-            pos = np.minimum(np.searchsorted(kept, keys), len(kept) - 1)
-            present = kept[pos] == keys
+        idx, lab, xyz = _plane_pixels(ft, cam, max_width, box)
+        present = _occupied(stage.cloud.xyz, xyz, box)
         removable = np.array([pl.kind in REMOVABLE for pl in truth.planes] + [False])[lab]
         for mask, rgb in ((removable & ~present, REMOVED), (~removable & ~present, WALL_REMOVED),
                           (removable & present, LEFT_IN)):
@@ -212,6 +199,57 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
                                        abs(float(m.scale[0])) / 2, abs(float(m.scale[2])), rgb,
                                        f"you: {label or '?'}", 1, fill=True))
     return ov
+
+
+def _plane_pixels(ft: FrameTruth, cam: Camera, max_width: int, box: tuple[np.ndarray, np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The picture's pixels on a true plane inside the box: input indices, plane, points."""
+    lo, hi = (np.asarray(b, np.float32) for b in box)
+    c = ft.cloud
+    if cam.organized:
+        # Strided views of the grid, not a gather by index: the picture keeps every step-th pixel.
+        step = max(1, -(-cam.width // max_width))
+        grid = np.asarray(c.xyz).reshape(c.height, c.width, 3)[::step, ::step]
+        labs = np.asarray(ft.plane_index).reshape(c.height, c.width)[::step, ::step]
+        x, y, z = grid[..., 0], grid[..., 1], grid[..., 2]
+        with np.errstate(invalid="ignore"):
+            keep = ((labs >= 0) & (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+                    & (z >= lo[2]) & (z <= hi[2]))
+        r, q = np.nonzero(keep)
+        return (r * step * c.width + q * step).astype(np.int64), labs[r, q], grid[r, q]
+    idx = _sample(ft, cam, max_width)
+    lab = np.asarray(ft.plane_index)[idx]
+    xyz = np.asarray(c.xyz)[idx]
+    with np.errstate(invalid="ignore"):
+        keep = (lab >= 0) & np.all((xyz >= lo) & (xyz <= hi), axis=1)
+    return idx[keep], lab[keep], xyz[keep]
+
+
+def _occupied(stage_xyz: np.ndarray, xyz: np.ndarray, box: tuple[np.ndarray, np.ndarray]
+              ) -> np.ndarray:
+    """Whether each point's GRID cell holds a point of the student's stage (the check's cells).
+
+    The box bounds the cells, so a dense occupancy array replaces hashing and searching.
+
+    Args:
+        stage_xyz: The student's stage cloud.
+        xyz: Points inside ``box``.
+        box: ``(low corner, high corner)``.
+
+    Returns:
+        One flag per point.
+    """
+    inv = np.float32(1.0 / GRID)
+    base = np.floor(np.asarray(box[0], np.float32) * inv).astype(np.int64)
+    size = np.floor(np.asarray(box[1], np.float32) * inv).astype(np.int64) - base + 1
+    occ = np.zeros(tuple(int(n) for n in size), bool)
+    cells = np.floor(_finite(stage_xyz) * inv).astype(np.int64) - base
+    ok = np.all((cells >= 0) & (cells < size), axis=1)
+    occ[tuple(cells[ok].T)] = True
+    # The points are inside the box, so their cells are in the array (floor is monotonic).
+    mine = np.floor(xyz * inv).astype(np.int32) - base.astype(np.int32)
+    flat = (mine[:, 0] * int(size[1]) + mine[:, 1]) * int(size[2]) + mine[:, 2]
+    return occ.ravel()[flat]
 
 
 def _finite(xyz: np.ndarray) -> np.ndarray:

@@ -107,24 +107,17 @@ def draw(cloud: Cloud, cam: Camera, overlay: Overlay, max_width: int = 640) -> I
         small = Camera(small.fx * up, small.fy * up, (small.cx + 0.5) * up - 0.5,
                        (small.cy + 0.5) * up - 0.5, pic.width, pic.height, small.organized)
     font = _font(max(10, pic.width // 48))
-    layer = Image.new("RGBA", pic.size, (0, 0, 0, 0))
-    ink = ImageDraw.Draw(layer)
     labels = []
     for o in overlay.outlines:
         poly = silhouette(small, o)
         if len(poly) < 3:
             continue
-        if o.fill:
-            ink.polygon(poly, fill=(*o.rgb, 70), outline=(*o.rgb, 255), width=o.width)
-        else:
-            ink.polygon(poly, outline=(0, 0, 0, 200), width=o.width + 2)
-            ink.polygon(poly, outline=(*o.rgb, 255), width=o.width)
+        xs = [p[0] for p in poly]
+        ys = [p[1] for p in poly]
+        _outline(pic, poly, o, (min(xs), min(ys), max(xs), max(ys)))
         if o.label:
-            xs = [p[0] for p in poly]
-            ys = [p[1] for p in poly]
             # The truth is labelled above its outline, the student's markers below theirs.
             labels.append((min(xs), max(ys) if o.fill else min(ys), o))
-    pic = Image.alpha_composite(pic.convert("RGBA"), layer).convert("RGB")
     pen = ImageDraw.Draw(pic)
     for x, y, o in labels:
         h = font.getbbox("Ag")[3]
@@ -132,11 +125,33 @@ def draw(cloud: Cloud, cam: Camera, overlay: Overlay, max_width: int = 640) -> I
         x = max(1.0, min(x, pic.width - tw - 1))
         y = y + 2 if o.fill else y - h - 3
         y = max(1.0, min(y, pic.height - h - 1))
-        pen.text((x, y), o.label, fill=o.rgb, font=font, stroke_width=1, stroke_fill=(0, 0, 0))
+        # A dark chip under the label: as legible as a stroked outline at a quarter of the cost.
+        pen.rectangle((x - 1, y, x + tw + 1, y + h + 1), fill=(0, 0, 0))
+        pen.text((x, y), o.label, fill=o.rgb, font=font)
     for text, top in ((overlay.note, True), (overlay.reason, False)):
         if text:
             _band(pen, pic, text, font, top)
     return pic
+
+
+def _outline(pic: Image.Image, poly: list[tuple[float, float]], o: Outline,
+             bbox: tuple[float, float, float, float]) -> None:
+    # Translucent ink is composited over the outline's own box only, not the whole picture.
+    pad = o.width + 3
+    x0, y0 = max(0, int(bbox[0]) - pad), max(0, int(bbox[1]) - pad)
+    x1, y1 = min(pic.width, int(bbox[2]) + pad + 1), min(pic.height, int(bbox[3]) + pad + 1)
+    if x1 <= x0 or y1 <= y0:
+        return
+    local = [(x - x0, y - y0) for x, y in poly]
+    layer = Image.new("RGBA", (x1 - x0, y1 - y0), (0, 0, 0, 0))
+    ink = ImageDraw.Draw(layer)
+    if o.fill:
+        ink.polygon(local, fill=(*o.rgb, 70), outline=(*o.rgb, 255), width=o.width)
+    else:
+        ink.polygon(local, outline=(0, 0, 0, 200), width=o.width + 2)
+        ink.polygon(local, outline=(*o.rgb, 255), width=o.width)
+    box = (x0, y0, x1, y1)
+    pic.paste(Image.alpha_composite(pic.crop(box).convert("RGBA"), layer).convert("RGB"), box)
 
 
 def _band(pen: ImageDraw.ImageDraw, pic: Image.Image, text: str, font, top: bool) -> None:
@@ -166,14 +181,29 @@ def _tint(img: np.ndarray, cloud: Cloud, cam: Camera, small: Camera, step: int, 
     idx = np.asarray(t.index, np.int64).reshape(-1)
     if not len(idx):
         return
-    colour = np.asarray(t.rgb, np.float32) * t.alpha
+    h, w = img.shape[:2]
     if cam.organized:
-        vi, ui = idx // cloud.width // step, idx % cloud.width // step
+        row, col = np.divmod(idx, cloud.width)
+        flat = (row // step) * w + col // step
     else:
         u, v, ok = small.project(np.asarray(cloud.xyz)[idx])
         ui, vi, _ = _inside(u, v, ok, small)
-    px = img[vi, ui].astype(np.float32)
-    img[vi, ui] = (px * (1 - t.alpha) + colour).astype(np.uint8)
+        flat = vi * w + ui
+    if len(flat) * 8 < h * w:
+        # Few pixels: blend just those, in integer 1/256ths.
+        a = int(round(t.alpha * 256))
+        view = img.reshape(-1, 3)
+        px = view[flat].astype(np.uint16)
+        view[flat] = ((px * (256 - a) + np.asarray(t.rgb, np.uint16) * a) >> 8).astype(np.uint8)
+        return
+    # Many (the floor): Pillow blends and pastes under a mask in C, cheaper than NumPy's row
+    # gathers and (N, 3) broadcasts.
+    mask = np.zeros(h * w, np.uint8)
+    mask[flat] = 255
+    base = Image.fromarray(img, "RGB")
+    tinted = Image.blend(base, Image.new("RGB", base.size, tuple(t.rgb)), float(t.alpha))
+    base.paste(tinted, (0, 0), Image.fromarray(mask.reshape(h, w), "L"))
+    img[...] = np.asarray(base)
 
 
 def _inside(u: np.ndarray, v: np.ndarray, ok: np.ndarray, cam: Camera
@@ -209,9 +239,9 @@ def silhouette(cam: Camera, o: Outline) -> list[tuple[float, float]]:
     a = np.asarray(o.axis, np.float64)
     n = float(np.linalg.norm(a))
     a = a / n if n > 1e-9 and math.isfinite(n) else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 0.0, 1.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(a, e1)
+    e1 = _cross(a, np.array([1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 0.0, 1.0]))
+    e1 /= math.sqrt(float(e1 @ e1))
+    e2 = _cross(a, e1)
     th = np.linspace(0.0, 2 * math.pi, RING, endpoint=False)
     rim = o.radius * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
     half = 0.5 * min(max(float(o.height), MIN_H), MAX_H) * a
@@ -221,6 +251,12 @@ def silhouette(cam: Camera, o: Outline) -> list[tuple[float, float]]:
     if not ok.all():
         return []
     return _hull(list(zip(u.tolist(), v.tolist())))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # np.cross's generality costs more than the six products of two 3-vectors.
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def _hull(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
