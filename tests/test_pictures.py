@@ -133,3 +133,38 @@ def test_report_never_imports_checkoff():
             names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
                      [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             assert not any(n.startswith(("grader.checkoff", "grader.pages")) for n in names), py
+
+
+@pytest.mark.slow
+def test_a_fifty_frame_grade_that_loses_every_frame_stays_small(tmp_path):
+    """The skeleton on 50 frames: one picture per frame that lost points, worst first, < 6 MB."""
+    import copy
+    import json
+
+    import yaml
+    from graderun import SKELETON, grader, small_rubric
+
+    from grader.recordings.truth import Truth, save_truth
+    from grader.recordings.writer import write_rosbag2
+
+    scene = build_scene("rgbd_bag_1", SEED)
+    frames = [render(scene, p, i, SEED, step=STEP)
+              for i, p in enumerate(poses("rgbd_bag_1", 50, SEED))]
+    bags = tmp_path / "bags"
+    write_rosbag2(bags / "fifty", (f.message(index=i) for i, f in enumerate(frames)))
+    save_truth(Truth([copy.deepcopy(f.truth) for f in frames]), bags / "fifty.truth.json")
+    rubric = small_rubric(tmp_path)
+    doc = yaml.safe_load(rubric.read_text())
+    doc["recordings"], doc["hidden_recordings"], doc["timing"] = ["fifty"], [], {}
+    rubric.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / "out"
+    p = grader("run", str(SKELETON), "--out", str(out), "--rubric", str(rubric), "--bags", str(bags))
+    assert p.returncode == 0, p.stderr[-2000:]
+    report = out / "report.html"
+    assert report.stat().st_size < 6_000_000, report.stat().st_size
+    pics = json.loads((out / "report-data.json").read_text())["pictures"]
+    assert len(pics["lost"]) == 50 and not pics["rest"]
+    assert [p["lost"] for p in pics["lost"]] == sorted((p["lost"] for p in pics["lost"]),
+                                                       reverse=True)
+    html = report.read_text(encoding="utf-8")
+    assert html.count('<img src="data:image/jpeg;base64,') == 51  # the worst once more, on top
