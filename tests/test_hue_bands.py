@@ -99,18 +99,19 @@ if 90 <= hue < 150:
     return "green"
 return None
 '''))
-    assert "None of your hue tests accepts it; your first hue test is line 6" in text
-    assert "accepts hue from 0 to below 20" in text
+    assert ("None of your hue tests (line 6, `if 0 <= hue < 20:` and 1 more) accepts it, so "
+            "whatever comes after them labels it.") in text
 
 
-@pytest.mark.parametrize("classify", [
-    # Bounds in variables: where 339° lands is not in the code.
-    'if hue >= RED_LO or hue < 20:\n    return "red"\nreturn None',
-    # An else takes what the tests reject: "none accepts it" would mislead.
-    'if 90 <= hue < 150:\n    return "green"\nelif 200 <= hue < 260:\n    return "blue"\n'
-    'else:\n    return "red"',
-])
-def test_without_a_premise_the_question_is_asked_plainly(classify):
-    text = hue_question(node(classify))
+def test_an_else_that_takes_the_rest_is_not_called_unlabelled():
+    text = hue_question(node(
+        'if 90 <= hue < 150:\n    return "green"\nelif 200 <= hue < 260:\n    return "blue"\n'
+        'else:\n    return "red"'))
+    assert "None of your hue tests" in text and "whatever comes after them labels it" in text
+
+
+def test_without_a_premise_the_question_is_asked_plainly():
+    """A bound in a variable: where 339° lands is not in the code."""
+    text = hue_question(node('if hue >= RED_LO or hue < 20:\n    return "red"\nreturn None'))
     assert "None of" not in text and "accepts it" not in text
     assert text.startswith("The red cylinder's points have a mean hue of 339°")

@@ -332,17 +332,6 @@ def _condition(node: SgNode) -> SgNode:
         node = p
 
 
-def _has_else(cond: SgNode) -> bool:
-    """Whether hues the condition rejects still reach a branch (an ``else``, ``x if c else y``)."""
-    p = cond.parent()
-    if p is not None and p.kind() == "conditional_expression":
-        return True
-    if p is not None and p.kind() == "elif_clause":
-        p = p.parent()
-    return p is not None and p.kind() == "if_statement" and any(
-        c.kind() == "else_clause" for c in p.children())
-
-
 def _hue(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> None:
     seen: dict[tuple[int, int], dict[str, Any]] = {}
     for node in root.find_all(kind="comparison_operator"):
@@ -369,7 +358,7 @@ def _hue(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> None:
         # The hues this condition accepts; None when its literals do not settle it.
         seen[key] = {"ref": _ref(rel, cond, lines), "numbers": nums,
                      "function": enc.qualname if enc else None,
-                     "bands": read_bands(cond.text()), "has_else": _has_else(cond)}
+                     "bands": read_bands(cond.text())}
         facts.hue_tests.append(seen[key])
 
 

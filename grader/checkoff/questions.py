@@ -101,11 +101,13 @@ def _hue_band(tests: list[dict[str, Any]], h: float, vals: dict[str, Any],
             _put_ref(vals, refs, "hue", t["ref"])
             return (f"Your hue test on line {t['ref'].line} (`{quote(t['ref'].text)}`) accepts "
                     f"it: hue {describe(t['bands'])}.")
-    if all(t.get("bands") is not None and not t.get("has_else") for t in tests):
-        return (f"None of your hue tests accepts it; your first hue test is line {first.line} "
-                f"(`{quote(first.text)}`), which accepts hue {describe(tests[0]['bands'])}.")
-    # A bound in a variable, arithmetic on the hue, an `else` that takes the rest: the code
-    # alone does not say the hue goes unlabelled.
+    if all(t.get("bands") is not None for t in tests):
+        # Said without claiming it goes unlabelled: an else, or a return after the tests, may
+        # label it (the reference's `return 'red'` does).
+        more = f" and {len(tests) - 1} more" if len(tests) > 1 else ""
+        return (f"None of your hue tests (line {first.line}, `{quote(first.text)}`{more}) "
+                "accepts it, so whatever comes after them labels it.")
+    # A bound in a variable, arithmetic on the hue: the code alone does not say where it lands.
     return ""
 
 
