@@ -23,8 +23,16 @@ def hue_tests(results: dict[str, Any], sources: dict[str, str]) -> list[dict[str
         facts = extract_facts(sources, (results.get("extra_data") or {}).get("graded_file"))
     except Exception:  # a report must not fail on an odd source file
         return None
-    return [{"line": t["ref"].line, "text": t["ref"].text, "numbers": list(t["numbers"])}
-            for t in facts.hue_tests]
+    return [{"line": t["ref"].line, "text": t["ref"].text, "numbers": list(t["numbers"]),
+             "bands": _on_circle(t.get("bands"))} for t in facts.hue_tests]
+
+
+def _on_circle(bands: list[tuple[float, float, bool, bool]] | None) -> list[list[float]] | None:
+    # The strip runs 0-360: one-sided bands end at its edges.
+    if bands is None:
+        return None
+    out = [[max(0.0, lo), min(360.0, hi)] for lo, hi, _, _ in bands]
+    return [b for b in out if b[1] > b[0]]
 
 
 def write_pages(results: dict[str, Any], context: dict[str, Any], out_dir: Path) -> Path:

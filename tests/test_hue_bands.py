@@ -115,3 +115,14 @@ def test_without_a_premise_the_question_is_asked_plainly():
     text = hue_question(node('if hue >= RED_LO or hue < 20:\n    return "red"\nreturn None'))
     assert "None of" not in text and "accepts it" not in text
     assert text.startswith("The red cylinder's points have a mean hue of 339°")
+
+
+def test_the_reports_hue_strip_draws_the_bands_the_code_accepts():
+    from grader.pages import hue_tests
+    from grader.report.svg import hue_strip
+
+    src = node('if hue < 20.0 or hue >= 335.0:\n    return "red"\nif RED_LO <= hue < 330:\n    return "pink"')
+    tests = hue_tests({"extra_data": {"graded_file": "node.py"}}, src)
+    assert [t["bands"] for t in tests] == [[[0.0, 20.0], [335.0, 360.0]], None]
+    svg = hue_strip([], [], [{"line": 6, "lo": lo, "hi": hi} for lo, hi in tests[0]["bands"]])
+    assert svg.count('class="band"') == 2 and "line 6 accepts 335–360°" in svg

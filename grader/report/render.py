@@ -350,7 +350,8 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
         ][:5],
         "deductions_src": deduction_view(results, sources),
     }
-    thresholds = []
+    thresholds: list[dict[str, Any]] = []
+    bands: list[dict[str, Any]] = []  # the hue ranges each test accepts, where the code says
     hue_tests = context.get("hue_tests")  # read off the student's code by the caller
     if hue_tests is not None:
         seen = set()
@@ -360,10 +361,13 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
                     seen.add(v)
                     thresholds.append({"value": v, "line": t["line"]})
         view["hue_tests"] = [{"line": t["line"], "text": t["text"]} for t in hue_tests]
+        bands = [{"line": t["line"], "lo": lo, "hi": hi}
+                 for t in hue_tests for lo, hi in t.get("bands") or []]
     view["pictures"] = _pictures(results, context)
     pts = [{"h": r["h"], "color": r.get("truth") if r.get("truth") in svg.COLORS else r.get("label"),
             "label": r.get("label")} for r in view["labels"] if r.get("h") is not None]
-    view["hue_strip"] = Markup(svg.hue_strip(thresholds, pts)) if (thresholds or pts) else None
+    view["hue_strip"] = (Markup(svg.hue_strip(thresholds, pts, bands)) if (thresholds or pts)
+                         else None)
     view["hue_thresholds"] = thresholds
     view["plane_probe"] = (details.get("plane_removal") or {}).get("probe") or {}
     return view

@@ -158,12 +158,15 @@ def _finite(*vals: Any) -> bool:
         return False
 
 
-def hue_strip(thresholds: list[dict[str, Any]], points: list[dict[str, Any]]) -> str:
+def hue_strip(thresholds: list[dict[str, Any]], points: list[dict[str, Any]],
+              bands: list[dict[str, Any]] | None = None) -> str:
     """A 0–360° hue strip with the submission's thresholds as ticks and cylinders as dots.
 
     Args:
         thresholds: ``{value, line}`` per number in a hue test of the code.
         points: ``{h, color, label}`` per cylinder (measured mean hue).
+        bands: ``{line, lo, hi}`` per hue range a test accepts, as read off the code (a
+            wrapped test gives two), drawn as bars under the strip.
 
     Returns:
         An ``<svg>`` element.
@@ -181,6 +184,11 @@ def hue_strip(thresholds: list[dict[str, Any]], points: list[dict[str, Any]]) ->
         r, g, b = colorsys.hsv_to_rgb(k / 72.0, 0.75, 0.95)
         parts.append(f'<rect x="{_f(left + span * k / 72)}" y="30" width="{_f(span / 72 + 0.6)}" '
                      f'height="18" style="fill:rgb({int(r * 255)},{int(g * 255)},{int(b * 255)})"/>')
+    for b in bands or []:
+        x0, x1 = left + span * b["lo"] / 360.0, left + span * b["hi"] / 360.0
+        parts.append(f'<rect x="{_f(x0)}" y="49" width="{_f(max(1.0, x1 - x0))}" height="4" '
+                     f'class="band"><title>line {b.get("line")} accepts {b["lo"]:g}–{b["hi"]:g}°'
+                     '</title></rect>')
     for v in (0, 60, 120, 180, 240, 300, 360):
         parts.append(f'<text x="{_f(left + span * v / 360)}" y="62" class="tick" '
                      f'text-anchor="middle">{v}°</text>')
