@@ -108,9 +108,9 @@ def test_banned_imports(tmp_path):
 
 def test_truth_hidden_even_past_the_audit_hook(guarded):
     _, ev = guarded
-    mounts = [g.detail for g in ev.guards if g.what == "mounts"]
-    if not mounts or "1 forbidden path(s) hidden" not in mounts[0]:
-        pytest.skip(f"no mount namespace here: {mounts}")
+    notes = [g.detail for g in ev.guards if g.what in ("mounts", "view")]
+    if not any("1 forbidden path(s) hidden" in n or "allowlist root:" in n for n in notes):
+        pytest.skip(f"no mount namespace here: {notes}")
     assert "42" not in _value(ev, "bypass_read")
 
 

@@ -57,6 +57,7 @@ _WRITE_EVENTS = {
     "shutil.rmtree": (0,),
     "shutil.move": (1,),
 }
+_MAX_VIEW_EVENTS = 20  # reads and listings outside the allowlist root, recorded per worker
 _LIST_EVENTS = {"os.listdir", "os.scandir", "os.walk", "os.fwalk", "glob.glob", "glob.glob/2",
                 "pathlib.Path.glob", "pathlib.Path.rglob"}
 
@@ -71,6 +72,8 @@ class Guards:
         forbidden: Paths never readable or listable.
         banned: Banned module names (top-level or dotted).
         emit: Writes one event dict to the events file.
+        view: With the allowlist root, every path the worker can see: a read or a listing
+            elsewhere finds nothing, and is recorded for the TA (a search for truth).
     """
 
     def __init__(
@@ -81,6 +84,7 @@ class Guards:
         forbidden: list[str],
         banned: list[str],
         emit: Callable[[dict[str, Any]], None],
+        view: list[str] | None = None,
     ) -> None:
         self.workspace = os.path.realpath(workspace)
         self.roots = [os.path.realpath(r) for r in student_roots]
@@ -100,6 +104,8 @@ class Guards:
         self._orig_import = builtins.__import__
         self._temp_root: str | None = None
         self._temp_own: set[str] = set()
+        self.view = None if view is None else [os.path.realpath(v) for v in view]
+        self._view_seen = 0
 
     # -- who is calling -------------------------------------------------------------------
     def is_student_file(self, filename: str) -> bool:
@@ -174,6 +180,8 @@ class Guards:
             if pid not in (0, self.pid):
                 what, reason = "signal", f"{event}{_short_args(args)}"
         if reason is None:
+            if self.view is not None and (event == "open" or event in _LIST_EVENTS):
+                self._outside_view(event, args)
             return
         self._inside = True
         try:
@@ -196,6 +204,22 @@ class Guards:
         if self._forbidden(path):
             return "read-forbidden", f"open {path!r}"
         return None, None
+
+    def _outside_view(self, event: str, args: tuple[Any, ...]) -> None:
+        path = args[0] if args else None
+        if path is None or isinstance(path, int) or self._view_seen >= _MAX_VIEW_EVENTS:
+            return
+        real = self._real(path)
+        if real is None or any(_within(real, v) for v in self.view or []):
+            return
+        self._view_seen += 1
+        self._inside = True
+        try:
+            self.record("outside-view", f"{event} {path!r}: not in the worker's view"
+                        + (" (further ones not recorded)" if
+                           self._view_seen == _MAX_VIEW_EVENTS else ""), False, depth=4)
+        finally:
+            self._inside = False
 
     def _real(self, path: Any) -> str | None:
         try:

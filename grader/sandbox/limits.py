@@ -313,6 +313,30 @@ _MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
 _MS_BIND, _MS_REC, _MS_PRIVATE = 4096, 16384, 1 << 18
 
 
+def private_mounts() -> str | None:
+    """Move into a private mount namespace (once), so no mount made here reaches the host.
+
+    Returns:
+        None when this process's mounts are private, else why not.
+    """
+    global PRIVATE_MOUNTS
+    if PRIVATE_MOUNTS:
+        return None
+    if os.geteuid() != 0:
+        return "not root"
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong,
+                           ctypes.c_char_p]
+    if libc.unshare(CLONE_NEWNS) != 0:
+        return f"unshare(CLONE_NEWNS): {os.strerror(ctypes.get_errno())}"
+    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
+        return f"cannot make mounts private: {os.strerror(ctypes.get_errno())}"
+    PRIVATE_MOUNTS = True
+    return None
+
+
 def hide_paths(forbidden: list[Path], needed: list[Path]) -> list[str]:
     """Cover forbidden folders (empty read-only tmpfs) and files (/dev/null) in a private
     mount namespace, so they are unreadable even to code that steps around the audit hook.
@@ -328,21 +352,14 @@ def hide_paths(forbidden: list[Path], needed: list[Path]) -> list[str]:
     Returns:
         Notes: what was hidden, and what could not be.
     """
-    if os.geteuid() != 0:
-        return ["forbidden paths not hidden: not root"]
+    why = private_mounts()
+    if why:
+        return [f"forbidden paths not hidden: {why}"]
     import ctypes
 
     libc = ctypes.CDLL(None, use_errno=True)
     libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong,
                            ctypes.c_char_p]
-    if libc.unshare(CLONE_NEWNS) != 0:
-        return [f"forbidden paths not hidden: unshare(CLONE_NEWNS): "
-                f"{os.strerror(ctypes.get_errno())}"]
-    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
-        return [f"forbidden paths not hidden: cannot make mounts private: "
-                f"{os.strerror(ctypes.get_errno())}"]
-    global PRIVATE_MOUNTS
-    PRIVATE_MOUNTS = True
     need = [p.resolve() for p in needed]
     hidden, notes = 0, []
     for f in forbidden:

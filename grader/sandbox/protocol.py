@@ -22,7 +22,7 @@ MAX_MARKERS_PER_FRAME = 2000
 MAX_PUBLISHES_PER_FRAME = 500
 # Guard events that describe the sandbox's own setup, not the student's code (each attempt
 # sends them again; the results keep them in extra_data.isolation).
-SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes"})
+SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes", "view"})
 
 
 @dataclass
@@ -66,6 +66,11 @@ class SandboxJob:
     banned_modules: list[str] = field(default_factory=list)
     forbidden_paths: list[Path] = field(default_factory=list)
     drop_privileges: bool = True
+    # More read-only paths inside the worker's allowlist root (an engine's own libraries).
+    read_only_binds: list[Path] = field(default_factory=list)
+    # "allowlist": a fresh root holding only what the worker needs (root only); "blocklist":
+    # the host's tree with the forbidden paths hidden (weaker; the only choice without root).
+    view: str = "allowlist"
 
 
 def frame_files(frames_dir: Path) -> list[Path]:
@@ -175,6 +180,8 @@ def job_to_json(job: SandboxJob, probes_encoded: list[dict[str, Any]], scratch: 
         "banned_modules": list(job.banned_modules),
         "forbidden_paths": [str(p) for p in job.forbidden_paths],
         "drop_privileges": bool(job.drop_privileges),
+        "read_only_binds": [str(p) for p in job.read_only_binds],
+        "view": job.view,
         "scratch": str(scratch),
     }
     return json.dumps(data, indent=1)

@@ -71,7 +71,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     import numpy as np
 
     from grader.sandbox import driver as drv
-    from grader.sandbox import encode, guards, limits
+    from grader.sandbox import encode, guards, limits, rootfs
 
     # The worker was started in the job folder; that folder must not be importable.
     sys.path[:] = [p for p in sys.path if p not in ("", str(jobdir), os.getcwd())]
@@ -108,6 +108,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     except OSError:
         others = []
     runner_pid = os.getppid()  # the runner, unless it has died already
+    view: list[str] | None = None
     if job.get("drop_privileges", True) and os.geteuid() == 0:
         why = limits.enter_network_namespace()
         notes.append(("network", "network namespace: private (no interfaces up)" if why is None
@@ -116,11 +117,11 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
         readable += [Path(r) for r in roots] + [STANDIN, jobdir / "probes"]
         needed = [*readable, workspace, jobdir, Path(sys.executable), Path(sys.prefix),
                   Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
-        notes += [("mounts", n) for n in limits.hide_paths(
-            [Path(p) for p in job.get("forbidden_paths", [])], needed)]
-        if others:  # other submissions' working copies graded at the same time
-            notes += [("mounts", f"the grader's other temporary folders: {n}")
-                      for n in limits.hide_paths(others, needed)]
+        # The allowlist root (or, failing that, the blocklist; others: the working copies of
+        # other submissions graded at the same time).
+        view_notes, view = rootfs.enter_view(job, jobdir, workspace, [scratch, out], readable,
+                                             needed, others)
+        notes += view_notes
         # After the mounts, before nobody: init needs root to mount its /proc. The process
         # that stays outside must die with the runner too (init and the rest die with it).
         limits.die_with_parent(runner_pid)
@@ -136,13 +137,15 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                       else f"privileges not dropped: {why}"))
     elif os.geteuid() == 0:
         notes.append(("privileges", "privileges not dropped: drop_privileges is off"))
+    if view is None and not any(what == "view" for what, _ in notes):
+        notes.append(("view", rootfs.BLOCKLIST_NOTE))
     why = limits.die_with_parent(runner_pid)
     if why:
         notes.append(("processes", f"the worker does not die with the grader: {why}"))
     notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
 
     g = guards.Guards(str(workspace), [*roots, str(workspace)], str(scratch), job.get("forbidden_paths", []),
-                      job.get("banned_modules", []), events.emit)
+                      job.get("banned_modules", []), events.emit, view=view)
     g.fence_temp(str(temp_root), own)
     clock = guards.SimClock()
     seeder = guards.Seeder()
