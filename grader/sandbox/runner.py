@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -35,6 +36,7 @@ from grader.recordings import RecordingError
 from grader.recordings.cloud import decode_cloud
 from grader.recordings.model import CloudMessage, Field
 from grader.sandbox import SandboxError
+from grader.sandbox.blocklist import widen
 from grader.sandbox.protocol import (  # noqa: F401 - FrameTask, Limits re-exported
     MAX_ARRAY_BYTES,
     MAX_CLOUD_BYTES,
@@ -199,8 +201,13 @@ class _Run:
                 raise SandboxError(f"probe {p.name}: {exc}") from exc
         for f in (self.dir / "probes").iterdir():
             os.chmod(f, 0o644)
-        (self.dir / "job.json").write_text(
-            job_to_json(self.job, encoded, self.dir / "scratch"), "utf-8")
+        # The blocklist (the only view without root) also covers what the job does not name:
+        # the targets of links in --bags, the autograder's and the grader's own folders, the
+        # cache. With the allowlist root, the guards still refuse these by name.
+        keep = [self.ws, *self.roots, *(Path(t.frames_dir) for t in self.job.frame_tasks),
+                *self.job.read_only_binds]
+        job = dataclasses.replace(self.job, forbidden_paths=widen(self.job.forbidden_paths, keep))
+        (self.dir / "job.json").write_text(job_to_json(job, encoded, self.dir / "scratch"), "utf-8")
 
     # -- the attempt loop -----------------------------------------------------------------
     def run(self) -> RunEvidence:
