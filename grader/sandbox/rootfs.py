@@ -96,8 +96,9 @@ class Plan:
 
     def views(self) -> list[str]:
         """Every path the worker can see (for the guards' outside-the-view record)."""
-        # sys.path entries too: the import system lists them all, bound or not.
-        return sorted({*self.binds, *self.files, *self.tmpfs, *self.links, "/proc", "/dev",
+        # Not the fresh /tmp: nothing of the host is there, so looking is a search. The
+        # sys.path entries are: the import system lists them all, bound or not.
+        return sorted({*self.binds, *self.files, *self.links, "/proc", "/dev",
                        *(os.path.abspath(p) for p in sys.path if p)})
 
 
