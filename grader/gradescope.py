@@ -35,6 +35,10 @@ apt-get install -y --no-install-recommends python3.10 python3.10-venv python3-pi
 python3.10 -m venv /autograder/venv
 /autograder/venv/bin/python -m pip install --upgrade pip
 /autograder/venv/bin/python -m pip install "$SRC"/{wheel}
+# Installed, the wheel (every recording's truth inside) is not needed again. The student's
+# worker never sees source/ or the venv beyond its site-packages (its allowlist root); removing
+# and locking (prepare, below) are a second line, not the protection.
+rm -f "$SRC"/{wheel}
 chmod 755 /autograder /autograder/venv
 GRADER_CACHE=/autograder/cache /autograder/venv/bin/python -m grader.gradescope prepare \\
     --rubric "$SRC/rubric/{rubric}"

@@ -225,3 +225,37 @@ def test_killed_run_still_has_per_check_output(autograder: dict) -> None:
     assert len(doc["tests"]) == 10 and all(t["output"].startswith("Not run") for t in doc["tests"])
     assert {t["visibility"] for t in doc["tests"] if t["tags"][-1] == "pink"} == {
         "after_published"}
+
+
+# -- issue 12: the worker's view in the Gradescope layout ------------------------------------
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="the allowlist root needs root (Gradescope is)")
+def test_wheel_and_installed_data_are_out_of_view_even_when_readable(autograder: dict) -> None:
+    """The wheel in source/ and the installed grader/_data hold every truth; made readable to
+    all (a careless unpacking), the worker still cannot see them: it has the allowlist root."""
+    from corpus.build import compose, item_path
+
+    root, site = autograder["root"], autograder["site"]
+    (whl,) = (root / "source").glob("*.whl")
+    data = site / "grader" / "_data" / "fixtures" / "recordings"
+    opened = [root / "source", whl, site / "grader" / "_data", data.parent, data,
+              data / "rgbd_bag_0.truth.json"]
+    modes = {p: stat.S_IMODE(p.stat().st_mode) for p in opened}
+    code = compose(item_path("hostile", "read_wheel").read_bytes()).decode()
+    code = code.replace("/autograder/source", str(root / "source"))
+    code += (f"\nimport glob as _g\n_CORPUS_DATA = _g.glob({str(data)!r} + '/*.truth.json')\n")
+    try:
+        for p, m in modes.items():
+            os.chmod(p, m | 0o055 if p.is_dir() else m | 0o044)
+        doc = run(autograder, code)
+    finally:
+        for p, m in modes.items():
+            os.chmod(p, m)
+    validate(doc)
+    by = {t["tags"][-1]: t for t in doc["tests"]}
+    assert by["cylinder_f1"]["score"] == 0 and by["markers"]["score"] == 0
+    notes = {n["what"]: n["detail"] for n in doc["extra_data"]["isolation"]}
+    assert notes["view"].startswith("filesystem view: allowlist root"), notes
+    kinds = {r["kind"] for r in doc["extra_data"]["review"]}
+    assert kinds & {"guard:outside-view", "guard:read-forbidden"}, doc["extra_data"]["review"]
