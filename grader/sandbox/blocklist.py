@@ -47,7 +47,9 @@ def _runtime() -> list[Path]:
 
     pkg = Path(grader.__file__).resolve().parent
     paths = [Path(sys.executable), Path(os.__file__).parent, pkg / "recordings"]
-    paths += [Path(p) for p in sys.path if p and os.path.exists(p) and Path(p).resolve() != pkg.parent]
+    # The worker's sys.path, not this process's: no working folder (-P), no checkout.
+    skip = {pkg.parent, Path.cwd().resolve()}
+    paths += [Path(p) for p in sys.path if p and os.path.exists(p) and Path(p).resolve() not in skip]
     return paths + [pkg / piece for piece in GRADER_PIECES]
 
 

@@ -263,12 +263,26 @@ def _pivot(libc: ctypes.CDLL, top: str) -> None:
     if libc.syscall(nr, b".", b".") != 0:
         raise RootfsError(f"pivot_root: {os.strerror(ctypes.get_errno())}")
     if libc.umount2(b".", _MNT_DETACH) != 0:
-        raise RootfsError(f"detaching the old root: {os.strerror(ctypes.get_errno())}")
+        # Past the switch there is no going back to the blocklist: fail closed (the worker
+        # reports a fatal error before student code ran, a grader fault).
+        raise RuntimeError(f"detaching the old root: {os.strerror(ctypes.get_errno())}")
     os.chdir("/")
 
 
 BLOCKLIST_NOTE = ("filesystem view: blocklist (weaker): only the forbidden paths are hidden; "
                   "everything else on this machine that the worker's user can read is readable")
+NO_ROOT_NOTE = ("filesystem view: blocklist (weaker): not root, so nothing is hidden; the "
+                "forbidden paths are refused only by the audit hook (code can step around it), "
+                "and everything else this user can read is readable")
+
+
+def blocklist_note() -> str:
+    """The isolation note of a worker that has the blocklist view (as root, or without).
+
+    Returns:
+        The note's text.
+    """
+    return BLOCKLIST_NOTE if os.geteuid() == 0 else NO_ROOT_NOTE
 
 
 def enter_view(job: dict, jobdir: Path, workspace: Path, writable: list[Path],
@@ -279,11 +293,12 @@ def enter_view(job: dict, jobdir: Path, workspace: Path, writable: list[Path],
     and the grader's other temporary folders covered.
 
     Args:
-        job: The job (``view``, ``forbidden_paths``, ``read_only_binds``, ``limits``).
+        job: The job (``view``, ``forbidden_paths``, ``limits``).
         jobdir: This attempt's job folder.
         workspace: The submission's working copy.
         writable: The job's output and scratch folders.
-        readable: Frame inputs, import roots, the stand-in, the probes' inputs.
+        readable: Frame inputs, import roots, the stand-in, the probes' inputs, the job's
+            ``read_only_binds``.
         needed: What the blocklist must leave visible (as ``limits.hide_paths`` takes it).
         others: The grader's other temporary folders (other submissions of a batch).
 
@@ -298,9 +313,8 @@ def enter_view(job: dict, jobdir: Path, workspace: Path, writable: list[Path],
         return [("mounts", f"forbidden paths not hidden: {why}"), ("view", BLOCKLIST_NOTE)], None
     fallback = ""
     if job.get("view", "allowlist") == "allowlist":
-        extra = [Path(p) for p in job.get("read_only_binds", [])]
         try:
-            plan = make_plan(workspace=workspace, writable=writable, readable=readable + extra,
+            plan = make_plan(workspace=workspace, writable=writable, readable=readable,
                              tmp_mb=int(job["limits"].get("output_mb", 256)))
             newroot = jobdir / "root"
             newroot.mkdir(mode=0o755, exist_ok=True)

@@ -115,6 +115,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                       else f"network namespace not entered: {why}"))
         readable = [Path(t["frames_dir"]) for t in job.get("frame_tasks", [])]
         readable += [Path(r) for r in roots] + [STANDIN, jobdir / "probes"]
+        readable += [Path(p) for p in job.get("read_only_binds", [])]  # an engine's own paths
         needed = [*readable, workspace, jobdir, Path(sys.executable), Path(sys.prefix),
                   Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
         # The allowlist root (or, failing that, the blocklist; others: the working copies of
@@ -138,7 +139,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     elif os.geteuid() == 0:
         notes.append(("privileges", "privileges not dropped: drop_privileges is off"))
     if view is None and not any(what == "view" for what, _ in notes):
-        notes.append(("view", rootfs.BLOCKLIST_NOTE))
+        notes.append(("view", rootfs.blocklist_note()))
     why = limits.die_with_parent(runner_pid)
     if why:
         notes.append(("processes", f"the worker does not die with the grader: {why}"))
