@@ -60,9 +60,10 @@ questions:
     needs: [normal_thresh, normal_thresh_line, normal_thresh_text, normal_thresh_deg]
     refs: [normal_thresh]
     ask: >-
-      Line {normal_thresh_line} (`{normal_thresh_text}`) accepts a plane whose normal is within
-      {normal_thresh_deg}° of your target normal. Why is the floor's normal along y in
-      oakd_rgb_camera_optical_frame, and what does this test do with a wall?
+      Line {normal_thresh_line} (`{normal_thresh_text}`) sets {normal_thresh}; read as the
+      cosine of an angle to a normal, that is {normal_thresh_deg}°. How does your code use it,
+      why is the floor's normal along y in oakd_rgb_camera_optical_frame, and what does it do
+      with a wall?
     listen: "Optical frame: x right, y down, z forward; |n·y| ≥ {normal_thresh} rejects walls (n along x or z)."
 
   - id: cylinder_ransac_probability
