@@ -168,3 +168,17 @@ def test_a_fifty_frame_grade_that_loses_every_frame_stays_small(tmp_path):
                                                        reverse=True)
     html = report.read_text(encoding="utf-8")
     assert html.count('<img src="data:image/jpeg;base64,') == 51  # the worst once more, on top
+
+
+def test_a_box_read_off_odd_code_still_pictures_the_planes():
+    """A student's 20 km box would make a dense cell array of 1e14 cells: hashed instead, same."""
+    from grader.pictures.frames import _occupied
+
+    rng = np.random.default_rng(3)
+    stage = rng.uniform(-1, 2, (3000, 3)).astype(np.float32)
+    pts = rng.uniform(-0.9, 1.9, (20000, 3)).astype(np.float32)
+    box = (np.array([-1.0, -1.0, -1.0]), np.array([2.0, 2.0, 2.0]))
+    huge = (np.array([-1e4] * 3), np.array([1e4] * 3))
+    dense = _occupied(stage, pts, box)
+    assert 0 < dense.sum() < len(pts)
+    assert np.array_equal(dense, _occupied(stage, pts, huge))

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from grader.checks.common import latest_cloud
+from grader.checks.common import cell_keys, latest_cloud
 from grader.checks.matching import CYLINDER, active_markers, read_label
 from grader.checks.planes import plane_stage_topics
 from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
@@ -22,6 +22,7 @@ from grader.pictures.camera import Camera, fit_camera
 from grader.pictures.encode import data_uri, jpeg
 from grader.pictures.overlay import Dots, Outline, Overlay, Tint, colour_of, draw
 
+MAX_CELLS = 4_000_000  # a dense occupancy array of the box's cells up to this size (4 MB)
 GRID = 0.04  # cell size for "is this truth point still in the student's stage": the check's grid
 REMOVABLE = ("floor", "ceiling", "table")
 # Tints: washed white = removed as a plane; orange = a wall removed; amber = a plane left in.
@@ -241,7 +242,9 @@ def _occupied(stage_xyz: np.ndarray, xyz: np.ndarray, box: tuple[np.ndarray, np.
     """
     inv = np.float32(1.0 / GRID)
     base = np.floor(np.asarray(box[0], np.float32) * inv).astype(np.int64)
-    size = np.floor(np.asarray(box[1], np.float32) * inv).astype(np.int64) - base + 1
+    size = np.maximum(np.floor(np.asarray(box[1], np.float32) * inv).astype(np.int64) - base + 1, 1)
+    if float(np.prod(size.astype(np.float64))) > MAX_CELLS:
+        return _occupied_sparse(stage_xyz, xyz, inv)  # a box read off odd code: hash instead
     occ = np.zeros(tuple(int(n) for n in size), bool)
     cells = np.floor(_finite(stage_xyz) * inv).astype(np.int64) - base
     ok = np.all((cells >= 0) & (cells < size), axis=1)
@@ -250,6 +253,14 @@ def _occupied(stage_xyz: np.ndarray, xyz: np.ndarray, box: tuple[np.ndarray, np.
     mine = np.floor(xyz * inv).astype(np.int32) - base.astype(np.int32)
     flat = (mine[:, 0] * int(size[1]) + mine[:, 1]) * int(size[2]) + mine[:, 2]
     return occ.ravel()[flat]
+
+
+def _occupied_sparse(stage_xyz: np.ndarray, xyz: np.ndarray, inv: np.float32) -> np.ndarray:
+    kept = np.unique(cell_keys(np.floor(_finite(stage_xyz) * inv)))
+    if not len(kept):
+        return np.zeros(len(xyz), bool)
+    keys = cell_keys(np.floor(xyz * inv))
+    return kept[np.minimum(np.searchsorted(kept, keys), len(kept) - 1)] == keys
 
 
 def _finite(xyz: np.ndarray) -> np.ndarray:
