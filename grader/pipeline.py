@@ -33,6 +33,7 @@ class GradedRecording:
 
     truth: RecordingTruth
     frames_dir: Path
+    fix: Any = None  # recordings.truthfix.Applied: what NAME.truth-fix.yaml changed, if any
 
 
 def _frame_root(opts: GradeOptions) -> Path:
@@ -87,13 +88,13 @@ def load_recording(
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
     from grader.recordings.reader import read_clouds
-    from grader.recordings.truth import load_truth
+    from grader.recordings.truthfix import load_fixed_truth
 
-    truth = load_truth(truth_path) if truth_path else None
+    truth, fix = load_fixed_truth(truth_path) if truth_path else (None, None)
     frames_dir = cached_frames(path, frame_root, topic)
     cached = load_parsed(name, path, topic, truth, truth_path, parsed_root(frame_root))
     if cached is not None:
-        return GradedRecording(cached, frames_dir)
+        return GradedRecording(cached, frames_dir, fix)
     by_stamp = truth.by_stamp() if truth else {}
     frames = []
     for msg in read_clouds(path, topic):
@@ -107,7 +108,7 @@ def load_recording(
             progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
     rec = RecordingTruth(name, str(path), frames)
     save_parsed(rec, path, topic, truth_path, parsed_root(frame_root))
-    return GradedRecording(rec, frames_dir)
+    return GradedRecording(rec, frames_dir, fix)
 
 
 def _student_source(root: Path, rel: str) -> str:
@@ -338,7 +339,8 @@ class Pipeline:
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
         if timing_rec is not None and timing_rec.frames:
             per_frame = float(np.median([f.seconds for f in timing_rec.frames]))
-            counts = {t.name: len(self.recordings[t.name].truth.frames) for t in rec_tasks}
+            # Positions in the frame cache (a truth fix may exclude frames from the truth).
+            counts = {t.name: len(frame_files(Path(t.frames_dir))) for t in rec_tasks}
             # A smaller frame is assumed to cost what a timing frame did (much of a node's
             # work is per voxel, not per point): a --quick grade may then judge a sample where
             # every frame would have fitted, which never costs points; a bigger one scales.
@@ -397,8 +399,9 @@ class Pipeline:
             picks = self.sampling.frames.get(name) if self.sampling else None
             rt = rec.truth
             if picks is not None:
-                rt = dataclasses.replace(rt, frames=[rt.frames[k] for k in picks
-                                                     if 0 <= k < len(rt.frames)])
+                # A truth frame's index is its position in the recording, as the sample's are.
+                fed = set(picks)
+                rt = dataclasses.replace(rt, frames=[f for f in rt.frames if f.index in fed])
             out[name] = rt
         return out
 
@@ -577,9 +580,11 @@ class Pipeline:
         out: dict[str, Any] = {"path": rec.truth.path, "frames": len(frames),
                                "width": cloud.width if cloud is not None else 0,
                                "height": cloud.height if cloud is not None else 0}
+        if rec.fix is not None:
+            out["truth_fix"] = rec.fix.to_dict()
         picks = self.sampling.frames.get(name) if self.sampling else None
         if picks is not None:
-            out["frames_run"] = [frames[k].index for k in picks if 0 <= k < len(frames)]
+            out["frames_run"] = list(picks)
         return out
 
     def report_context(self) -> dict[str, Any]:
