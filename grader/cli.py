@@ -33,6 +33,8 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--rubric", default=None, help="rubric YAML (default assignment1)")
         p.add_argument("--bags", default=None, help="folder of recordings with truth sidecars")
         p.add_argument("--commit", default=None, help="grade this commit of a git checkout")
+        p.add_argument("--engine", choices=("standin", "rclpy"), default=None,
+                       help="ROS engine: the stand-in (default) or real rclpy (needs the ros extra)")
         # Used by ``grader batch`` for each child run; not part of the documented interface.
         p.add_argument("--frame-cache", default=None, help=argparse.SUPPRESS)
         p.add_argument("--label", default=None, help=argparse.SUPPRESS)

@@ -118,6 +118,9 @@ class Pipeline:
         self.intake_error: str | None = None
         self.notes: list[str] = []
         self.checks: list[CheckResult] = []
+        # The ROS engine both the student and the reference run on (timing compares like with like).
+        self.engine = getattr(opts, "engine", None) or getattr(self.rubric, "engine", "standin")
+        self.ros_distro = str(getattr(self.rubric, "ros", "humble"))
 
     # -- steps -------------------------------------------------------------------------------
 
@@ -280,6 +283,8 @@ class Pipeline:
             limits=self._limits(),
             banned_modules=list(banned),
             forbidden_paths=self._forbidden(),
+            engine=self.engine,
+            ros_distro=self.ros_distro,
         )
         self.progress.step("run", f"{loc.graded_file} on {len(job.frame_tasks)} recordings")
         self.evidence = run_job(job, progress=self.progress.frame)
@@ -312,6 +317,8 @@ class Pipeline:
             limits=self._limits(),
             banned_modules=[],
             forbidden_paths=self._forbidden(),
+            engine=self.engine,
+            ros_distro=self.ros_distro,
         )
         self.progress.step("reference", "timing the reference on the same frames")
         self.reference_evidence = run_job(job)
@@ -450,7 +457,7 @@ class Pipeline:
         return "\n".join(lines)
 
     def extra_meta(self) -> dict[str, Any]:
-        meta: dict[str, Any] = {"seconds": self.seconds}
+        meta: dict[str, Any] = {"seconds": self.seconds, "engine": self.engine_meta()}
         if self.workspace is not None:
             meta["intake"] = {
                 "source_kind": self.workspace.source_kind,
@@ -484,6 +491,16 @@ class Pipeline:
                 "node_class": self.evidence.node_class,
             }
         return meta
+
+    def engine_meta(self) -> dict[str, Any]:
+        """Which ROS engine ran the node (results.json ``extra_data.engine``)."""
+        from grader.sandbox.engines import rclpy_version
+
+        doc: dict[str, Any] = {"name": self.engine, "ros": self.ros_distro}
+        if self.engine == "rclpy":
+            doc.update(distro="jazzy", rclpy=rclpy_version(),
+                       check_fields=self.ros_distro == "humble")
+        return doc
 
     def report_context(self) -> dict[str, Any]:
         """What the HTML report needs beyond results.json (never written to disk as such)."""

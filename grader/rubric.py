@@ -66,6 +66,7 @@ class Rubric:
     timing: dict[str, Any]
     categories: list[Category]
     deductions: list[Deduction]
+    engine: str = "standin"  # the ROS engine the node runs on: standin or rclpy (real, Jazzy)
 
     def checks(self, public_only: bool = False) -> list[CheckSpec]:
         """Every check in rubric order (optionally only the public ones)."""
@@ -158,6 +159,9 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
         for d in doc.get("deductions") or []
     ]
     questions = doc.get("questions")
+    engine = str(doc.get("engine", "standin"))
+    if engine not in ("standin", "rclpy"):
+        raise RubricError(f"{path}: engine must be standin or rclpy, not {engine!r}")
     return Rubric(
         id=str(_need(doc, "id", path)),
         title=str(doc.get("title", doc["id"])),
@@ -172,6 +176,7 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
         timing=dict(doc.get("timing") or {}),
         categories=categories,
         deductions=deductions,
+        engine=engine,
     )
 
 

@@ -43,6 +43,7 @@ class GradeOptions:
     progress: Progress | None = None
     label: str | None = None  # the submission's display name
     on_check: Any = None  # called with each CheckResult as it is scored (partial output)
+    engine: str | None = None  # the ROS engine (grader.sandbox.engines); None: the rubric's
 
 
 @dataclass
@@ -135,6 +136,17 @@ def _render_report(graded: Graded, opts: GradeOptions) -> None:
         )
 
 
+def engine_problem(opts: GradeOptions) -> str | None:
+    """Why the engine ``opts`` asks for (or its rubric's) cannot run here, or None."""
+    from grader.sandbox.engines import EngineError, check_engine
+
+    try:
+        check_engine(opts.engine or opts.rubric.engine)
+    except EngineError as exc:
+        return str(exc)
+    return None
+
+
 def cli_run(args: argparse.Namespace) -> int:
     """``grader run SUBMISSION [--out DIR] [--rubric FILE] [--bags DIR] [--commit REV]``."""
     src = Path(args.submission)
@@ -166,7 +178,12 @@ def cli_run(args: argparse.Namespace) -> int:
         frame_cache=Path(args.frame_cache) if getattr(args, "frame_cache", None) else None,
         forbidden_extra=[Path(p).resolve() for p in getattr(args, "forbid", [])],
         label=getattr(args, "label", None),
+        engine=getattr(args, "engine", None),
     )
+    why = engine_problem(opts)
+    if why:
+        print(f"grader run: {why}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         graded = grade(opts)
     except GraderError as exc:

@@ -110,6 +110,7 @@ def header(results: dict[str, Any]) -> dict[str, Any]:
         "submission": extra.get("submission") or "(unnamed submission)",
         "sha256": extra.get("submission_sha256"),
         "graded_file": extra.get("graded_file"),
+        "engine": (extra.get("engine") or {}).get("name"),
         "grader_version": extra.get("grader_version"),
         "rubric": extra.get("rubric"),
         "rubric_version": extra.get("rubric_version"),

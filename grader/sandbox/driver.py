@@ -135,9 +135,7 @@ class Driver:
     # -- import and construction -----------------------------------------------------------
     def import_module(self) -> bool:
         """Import the student's module; emits ``import``."""
-        import rclpy._harness as harness
-
-        self.harness = harness
+        self.harness = harness_module(self.job)
         self.begin("import")
         name = self.job["module_name"]
         ok, mod, exc, wall, _ = self.call(importlib.import_module, name)
@@ -333,7 +331,12 @@ class Driver:
         msg.is_bigendian = bool(head["is_bigendian"])
         msg.point_step, msg.row_step = int(head["point_step"]), int(head["row_step"])
         msg.is_dense = bool(head["is_dense"])
-        msg._adopt_buffer("data", self.harness.load_uint8(npy))
+        buf = self.harness.load_uint8(npy)
+        adopt = getattr(self.harness, "adopt_buffer", None)
+        if adopt is not None:
+            adopt(msg, "data", buf)
+        else:
+            msg._adopt_buffer("data", buf)
         return msg
 
     def run_task(self, ti: int, task: dict[str, Any], start: int) -> None:
@@ -592,6 +595,17 @@ class Driver:
         self.drain_logs()
         self.harness.drain()
         self.emit(ev)
+
+
+def harness_module(job: dict[str, Any]) -> Any:
+    """The engine's driver interface: the stand-in's ``rclpy._harness`` or real rclpy's adapter."""
+    if job.get("engine", "standin") == "rclpy":
+        from grader.sandbox.engines import rclpy_real
+
+        return rclpy_real
+    import rclpy._harness
+
+    return rclpy._harness
 
 
 def _int(v: Any) -> int | None:

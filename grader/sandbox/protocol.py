@@ -22,7 +22,7 @@ MAX_MARKERS_PER_FRAME = 2000
 MAX_PUBLISHES_PER_FRAME = 500
 # Guard events that describe the sandbox's own setup, not the student's code (each attempt
 # sends them again; the results keep them in extra_data.isolation).
-SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes"})
+SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes", "engine"})
 
 
 @dataclass
@@ -66,6 +66,11 @@ class SandboxJob:
     banned_modules: list[str] = field(default_factory=list)
     forbidden_paths: list[Path] = field(default_factory=list)
     drop_privileges: bool = True
+    engine: str = "standin"  # the ROS engine: the stand-in or real rclpy (grader.sandbox.engines)
+    ros_distro: str = "humble"  # the rubric's distribution: Humble checks every field setter
+    # Paths outside the interpreter's tree the worker reads (real rclpy's libraries, ament
+    # index); the filesystem allowlist binds them read-only.
+    read_only_binds: list[Path] = field(default_factory=list)
 
 
 def frame_files(frames_dir: Path) -> list[Path]:
@@ -173,6 +178,9 @@ def job_to_json(job: SandboxJob, probes_encoded: list[dict[str, Any]], scratch: 
             "output_mb": int(job.limits.output_mb),
         },
         "banned_modules": list(job.banned_modules),
+        "engine": job.engine,
+        "ros_distro": job.ros_distro,
+        "read_only_binds": [str(p) for p in job.read_only_binds],
         "forbidden_paths": [str(p) for p in job.forbidden_paths],
         "drop_privileges": bool(job.drop_privileges),
         "scratch": str(scratch),

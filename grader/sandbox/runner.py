@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -34,7 +35,7 @@ from grader.evidence import (
 from grader.recordings import RecordingError
 from grader.recordings.cloud import decode_cloud
 from grader.recordings.model import CloudMessage, Field
-from grader.sandbox import SandboxError
+from grader.sandbox import SandboxError, engines
 from grader.sandbox.protocol import (  # noqa: F401 - FrameTask, Limits re-exported
     MAX_ARRAY_BYTES,
     MAX_CLOUD_BYTES,
@@ -81,6 +82,7 @@ def run_job(job: SandboxJob, *,
             side failed.
     """
     _check_job(job)
+    job = _with_engine_binds(job)
     tmp = Path(tempfile.mkdtemp(prefix="grader-job-"))
     try:
         os.chmod(tmp, 0o755)  # the worker may run as nobody
@@ -100,9 +102,19 @@ def _check_job(job: SandboxJob) -> None:
             raise SandboxError(f"{t.frames_dir}: frame folder missing")
         if not t.rate > 0:
             raise SandboxError(f"frame task {t.name}: rate must be positive")
+    try:
+        engines.check_engine(job.engine)
+    except engines.EngineError as exc:
+        raise SandboxError(str(exc)) from exc
     names = [t.name for t in job.frame_tasks]
     if len(set(names)) != len(names):
         raise SandboxError("frame task names must be unique")
+
+
+def _with_engine_binds(job: SandboxJob) -> SandboxJob:
+    # Everything the engine reads inside the worker, in the one list the allowlist binds.
+    extra = [p for p in engines.read_only_binds(job.engine) if p not in job.read_only_binds]
+    return dataclasses.replace(job, read_only_binds=[*job.read_only_binds, *extra])
 
 
 def _env(home: Path) -> dict[str, str]:
@@ -268,7 +280,8 @@ class _Run:
         self.done = False
         self.death: tuple[str | None, int | None] = (None, None)
         proc = subprocess.Popen(
-            _command(self.dir), cwd=self.dir, env=_env(self.dir), stdin=subprocess.DEVNULL,
+            _command(self.dir), cwd=self.dir, env={**_env(self.dir), **engines.worker_env(self.job.engine, self.job.ros_distro,
+                                                        str(self.dir))}, stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
         tail = _Tail(proc.stdout)
         reader = _LineReader(events)

@@ -78,14 +78,20 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     sys.dont_write_bytecode = True
     workspace = Path(job["workspace"]).resolve()
     roots = [str(Path(r).resolve()) for r in job.get("import_roots", [])] or [str(workspace)]
-    # Only the stand-in now: the submission's folders join sys.path after the guards are up
+    # Only the ROS engine now: the submission's folders join sys.path after the guards are up
     # (a shipped rclpy/ or array.py imported here would run before them, as root).
-    sys.path[:0] = [str(STANDIN)]
-    import rclpy  # noqa: F401 - the stand-in, loaded before the guards
-    import rclpy._harness  # noqa: F401
-    import rclpy.node  # noqa: F401
-    import sensor_msgs.msg  # noqa: F401
-    import std_msgs.msg  # noqa: F401
+    real_ros = job.get("engine", "standin") == "rclpy"
+    if real_ros:
+        from grader.sandbox.engines import rclpy_real
+
+        rclpy_real.preload(STANDIN)
+    else:
+        sys.path[:0] = [str(STANDIN)]
+        import rclpy  # noqa: F401 - the stand-in, loaded before the guards
+        import rclpy._harness  # noqa: F401
+        import rclpy.node  # noqa: F401
+        import sensor_msgs.msg  # noqa: F401
+        import std_msgs.msg  # noqa: F401
 
     out = jobdir / "out"
     scratch = Path(job["scratch"])
@@ -114,6 +120,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                       else f"network namespace not entered: {why}"))
         readable = [Path(t["frames_dir"]) for t in job.get("frame_tasks", [])]
         readable += [Path(r) for r in roots] + [STANDIN, jobdir / "probes"]
+        readable += [Path(p) for p in job.get("read_only_binds", [])]
         needed = [*readable, workspace, jobdir, Path(sys.executable), Path(sys.prefix),
                   Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
         notes += [("mounts", n) for n in limits.hide_paths(
@@ -140,6 +147,12 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     if why:
         notes.append(("processes", f"the worker does not die with the grader: {why}"))
     notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
+    if real_ros:
+        # Inside the namespaces, as nobody, before the guards: DDS opens its sockets here.
+        rclpy_real.start()
+        notes.append(("engine", "real rclpy (ROS 2 Jazzy) with "
+                      f"ROS_PYTHON_CHECK_FIELDS={os.environ.get('ROS_PYTHON_CHECK_FIELDS', '')!r}"
+                      f", domain {os.environ.get('ROS_DOMAIN_ID', '0')}"))
 
     g = guards.Guards(str(workspace), [*roots, str(workspace)], str(scratch), job.get("forbidden_paths", []),
                       job.get("banned_modules", []), events.emit)
@@ -162,7 +175,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                      "blocked": False})
 
     # Behind the stand-in: its packages win over same-named folders of the submission.
-    at = sys.path.index(str(STANDIN)) + 1
+    at = sys.path.index(str(STANDIN)) + 1 if not real_ros else 0
     sys.path[at:at] = roots
     _STATE["student_ran"] = True
     if not d.import_module():
