@@ -40,7 +40,11 @@ def _is_seq(value: Any) -> bool:
 
 
 def _scalar_check(name: str, typ: str, bound: int = 0) -> tuple[Callable[[Any], bool], str]:
-    """Return a predicate for one element of type ``typ`` and rosidl's failure text."""
+    """Return a predicate for one element of type ``typ`` and rosidl's failure text.
+
+    For numbers the text is that of a sequence element ("of type 'int' and each unsigned
+    integer in [0, 255]"); a scalar field checks type and range apart (``_scalar_checks``).
+    """
     if typ == "bool":
         return (lambda v: isinstance(v, bool)), f"The '{name}' field must be of type 'bool'"
     if typ == "byte":
@@ -51,15 +55,24 @@ def _scalar_check(name: str, typ: str, bound: int = 0) -> tuple[Callable[[Any], 
             return ((lambda v: isinstance(v, str) and len(v) <= bound),
                     f"The '{name}' field must be string with length not greater than {bound}")
         return (lambda v: isinstance(v, str)), f"The '{name}' field must be of type 'str'"
+    (is_type, type_text), (in_range, range_text) = _scalar_checks(name, typ)
+    each = range_text.split(" must be ", 1)[1].split(" ", 1)[1]  # without the article
+    return ((lambda v: is_type(v) and in_range(v)),
+            f"{type_text} and each {each}")
+
+
+def _scalar_checks(name: str, typ: str) -> list[tuple[Callable[[Any], bool], str]]:
+    """A numeric field's two assertions, in rosidl's order: its type, then its range."""
     if typ in _FLOAT_MAX:
         mx = _FLOAT_MAX[typ]
-        kind = "double" if typ == "float64" else "float"
-        return ((lambda v: isinstance(v, float) and (not (v < -mx or v > mx) or math.isinf(v))),
-                f"The '{name}' field must be of type 'float' and a {kind} in [{-mx}, {mx}]")
+        kind = "a double" if typ == "float64" else "a float"
+        return [(lambda v: isinstance(v, float), f"The '{name}' field must be of type 'float'"),
+                (lambda v: not (v < -mx or v > mx) or math.isinf(v),
+                 f"The '{name}' field must be {kind} in [{-mx}, {mx}]")]
     lo, hi = _INT_RANGE[typ]
     kind = "an unsigned integer" if lo == 0 else "an integer"
-    return ((lambda v: isinstance(v, int) and lo <= v <= hi),
-            f"The '{name}' field must be of type 'int' and {kind} in [{lo}, {hi}]")
+    return [(lambda v: isinstance(v, int), f"The '{name}' field must be of type 'int'"),
+            (lambda v: lo <= v <= hi, f"The '{name}' field must be {kind} in [{lo}, {hi}]")]
 
 
 class _Field(property):
@@ -94,12 +107,15 @@ def _make(name: str, kind: str, elem: Any, size: int, fset: Callable, default: C
 
 def base(name: str, typ: str, bound: int = 0, default: Any = None) -> _Field:
     """A scalar field (bool, byte, char, intN, uintN, floatN, string)."""
-    ok, text = _scalar_check(name, typ, bound)
+    checks = (_scalar_checks(name, typ) if typ in _FLOAT_MAX or typ in _INT_RANGE
+              else [_scalar_check(name, typ, bound)])
     priv = "_" + name
 
     def fset(self: Any, value: Any) -> None:
-        if __debug__ and not ok(value):
-            raise AssertionError(text)
+        if __debug__:
+            for ok, text in checks:
+                if not ok(value):
+                    raise AssertionError(text)
         setattr(self, priv, value)
 
     if default is None:
