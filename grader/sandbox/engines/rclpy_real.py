@@ -43,6 +43,9 @@ external_subscribers = 1
 _time_ns = 0
 _state = {"stopped": False, "student_init": False}
 _load_uint8: Callable[[str], array.array] | None = None
+# Per node, the publishers rclpy itself made in Node.__init__ (/parameter_events): not the
+# student's, and the stand-in has none.
+_builtin_publishers: dict[int, set[int]] = {}
 
 
 def preload(standin: Path) -> None:
@@ -134,6 +137,7 @@ def _hook_node() -> None:
 
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         real_init(self, *args, **kwargs)
+        _builtin_publishers[id(self)] = {id(p) for p in self.publishers}
         nodes.append(self)
         _override_clock(self)
 
@@ -267,7 +271,8 @@ def subscriptions(node: Any) -> list[Any]:
 
 def publishers(node: Any) -> list[Any]:
     """The node's live publishers (``.topic``, ``.type_name``, ``.depth``)."""
-    return [_Entity(p) for p in node.publishers]
+    own = _builtin_publishers.get(id(node), set())
+    return [_Entity(p) for p in node.publishers if id(p) not in own]
 
 
 def timers(node: Any) -> list[Any]:
