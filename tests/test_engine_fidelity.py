@@ -13,7 +13,7 @@ from typing import Any
 import fidelity
 import pytest
 import yaml
-from graderun import REPO, bags, grader, results, scores, small_rubric
+from graderun import REPO, bags, grader, results, small_rubric
 
 from grader.sandbox import engines
 
@@ -46,7 +46,13 @@ def runs(request, tmp_path_factory) -> dict[str, dict[str, Any]]:
     procs = [subprocess.Popen([sys.executable, str(FIDELITY), str(out), *lane], cwd=REPO,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
              for lane in lanes if lane]
-    logs = [p.communicate(timeout=CASE_BOUND * max(1, len(picked)))[0] for p in procs]
+    try:
+        logs = [p.communicate(timeout=CASE_BOUND * max(1, len(picked)))[0] for p in procs]
+    finally:
+        for p in procs:  # a timed-out or interrupted session leaves no lane running
+            if p.poll() is None:
+                p.kill()
+                p.wait()
     seconds = time.monotonic() - t0
     docs = {}
     for case in picked:
@@ -59,6 +65,9 @@ def runs(request, tmp_path_factory) -> dict[str, dict[str, Any]]:
 
 @needs_rclpy
 @pytest.mark.slow
+# The first case's time includes the fixture, which runs every case (the session's 600 s
+# timeout is per test).
+@pytest.mark.timeout(3600)
 @pytest.mark.parametrize("case", CASES)
 def test_engines_agree(runs, case):
     doc = runs[case]
@@ -73,31 +82,54 @@ def test_engines_agree(runs, case):
     assert not stale, f"{case}: documented differences no longer seen, remove them: {stale}"
 
 
-# The lag point, compared on its own: measured time, on full-resolution frames, each engine
-# timing the reference on itself. One fast node and one that falls behind.
-LAG_CASES = ["reference", "bug_struct_decode"]
+# The lag point, compared on its own: measured time on full-resolution frames, each engine
+# timing the reference on itself. A fast node and one that falls behind (per-point Python
+# decoding, whose cost is the interpreter's on either engine).
+LAG_SLOW = "bug_struct_decode"
+# How far the two engines' times may differ: one run each, on a shared, loaded machine.
+LAG_FACTOR = 2.5
+
+
+def _lag(doc: dict[str, Any]) -> tuple[float, float, float]:
+    """(score, student median, reference median) of the lag check in a results.json."""
+    import statistics
+
+    test = next(t for t in doc["tests"] if "lag" in t["tags"])
+    d = test["extra_data"]["details"]
+    return (float(test["score"]), statistics.median(d["durations"]),
+            statistics.median(d["reference_durations"]))
 
 
 @needs_rclpy
 @pytest.mark.slow
-@pytest.mark.parametrize("name", LAG_CASES)
-def test_lag_point_agrees(tmp_path, name):
+@pytest.mark.timeout(1200)
+def test_lag_point_agrees(tmp_path):
     import make_variants
 
-    sub = (REPO / "reference" / "cylinder_node.py" if name == "reference"
-           else make_variants.build(name, tmp_path / "subs"))
+    subs = {"reference": REPO / "reference" / "cylinder_node.py",
+            LAG_SLOW: make_variants.build(LAG_SLOW, tmp_path / "subs")}
     rubric = small_rubric(tmp_path, timing_frames=2)
     bag_dir = bags(tmp_path, ["rgbd_bag_0"])
-    got = {}
-    for engine in fidelity.ENGINES:
-        out = tmp_path / f"out-{engine}"
-        p = grader("run", str(sub), "--out", str(out), "--rubric", str(rubric), "--bags",
-                   str(bag_dir), "--engine", engine)
-        assert p.returncode == 0, p.stderr[-3000:]
-        doc = results(out)
-        assert doc["extra_data"]["engine"]["name"] == engine
-        got[engine] = scores(doc)["lag"]
-    assert got["standin"] == got["rclpy"], got
+    got: dict[tuple[str, str], tuple[float, float, float]] = {}
+    for name, sub in subs.items():
+        for engine in fidelity.ENGINES:
+            out = tmp_path / f"out-{name}-{engine}"
+            p = grader("run", str(sub), "--out", str(out), "--rubric", str(rubric), "--bags",
+                       str(bag_dir), "--engine", engine)
+            assert p.returncode == 0, p.stderr[-3000:]
+            doc = results(out)
+            assert doc["extra_data"]["engine"]["name"] == engine
+            got[name, engine] = _lag(doc)
+    print("\nlag (score, median s, reference median s):", got)
+    # The reference keeps up on both engines; the slow node does not, on either.
+    assert got["reference", "standin"][0] == got["reference", "rclpy"][0] == 1.0
+    assert got[LAG_SLOW, "standin"][0] <= 0.5 and got[LAG_SLOW, "rclpy"][0] <= 0.5
+    # The reference's own time (decoding, Humble's per-byte check of every published cloud) is
+    # alike on both engines, and so is how much slower than it the slow node is.
+    ref = [got["reference", e][2] for e in fidelity.ENGINES]
+    assert max(ref) / min(ref) < LAG_FACTOR, ref
+    rel = [got[LAG_SLOW, e][1] / got[LAG_SLOW, e][2] for e in fidelity.ENGINES]
+    assert max(rel) / min(rel) < LAG_FACTOR, rel
 
 
 # -- the harness itself (no rclpy needed) ----------------------------------------------------
