@@ -8,8 +8,9 @@ stand-in and once on real rclpy (needs ``pip install -e ".[ros]"``), engines alt
 node so load changes hit both alike. Printed: median and max wall time per frame and median
 CPU time (on a shared machine the wall time includes waiting for a core). Names are variants
 of ``fixtures/submissions/variants/make_variants.py`` or ``reference``; the default is the
-reference, ``bug_read_points_lists`` (per-point Python decoding) and ``name_topics`` (the
-reference with its own topic names: publishes every stage cloud).
+reference, ``bug_struct_decode`` (per-point ``struct`` decoding: the interpreter's cost) and
+``bug_no_voxel`` (no voxel grid: large stage clouds, so Humble's per-byte check of
+``PointCloud2.data`` weighs most). A node that fails a frame is reported, not timed.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
 
-DEFAULT = ["reference", "bug_read_points_lists", "name_topics"]
+DEFAULT = ["reference", "bug_struct_decode", "bug_no_voxel"]
 
 
 def _submission(name: str, tmp: Path) -> Path:
@@ -97,7 +98,11 @@ def main(argv: list[str] | None = None) -> int:
               f"  ({args.frames} full-resolution frames, ros: {args.ros})")
         for name in args.names:
             for engine in engines.ENGINES:
-                per = time_node(name, engine, args.ros, args.frames, tmp)
+                try:
+                    per = time_node(name, engine, args.ros, args.frames, tmp)
+                except RuntimeError as exc:
+                    print(f"{name:24s} {engine:8s} failed: {str(exc)[:150]}", flush=True)
+                    continue
                 wall = [w * 1000 for w, _ in per]
                 cpu = [c * 1000 for _, c in per]
                 print(f"{name:24s} {engine:8s} {statistics.median(wall):10.0f} "

@@ -207,7 +207,8 @@ def differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
 
 
 def known_differences() -> dict[str, list[dict[str, Any]]]:
-    """The documented differences (tests/fidelity_known.yaml): case -> ``[{paths, reason}]``."""
+    """The documented differences (tests/fidelity_known.yaml): case -> ``[{paths, reason}]``
+    (and ``intermittent: true`` where the difference depends on the machine's speed)."""
     doc = yaml.safe_load(KNOWN.read_text("utf-8")) or {}
     return {k: list(v) for k, v in (doc.get("cases") or {}).items()}
 
@@ -226,8 +227,10 @@ def unexplained(case: str, diffs: list[tuple[str, Any, Any]],
     """
     entries = known.get(case, [])
     patterns = [p for e in entries for p in e["paths"]]
+    # An intermittent entry (the outcome depends on the machine's speed) need not show up.
+    steady = [p for e in entries if not e.get("intermittent") for p in e["paths"]]
     left = [d for d in diffs if not any(fnmatch.fnmatchcase(d[0], p) for p in patterns)]
-    stale = [p for p in patterns if not any(fnmatch.fnmatchcase(d[0], p) for d in diffs)]
+    stale = [p for p in steady if not any(fnmatch.fnmatchcase(d[0], p) for d in diffs)]
     return left, stale
 
 

@@ -12,3 +12,13 @@ cases:
         worker reports a crash after student code ran. Either way nothing runs and every check
         scores the same (the skeleton's zeros); no shipped rclpy/ or sensor_msgs/ runs on
         either engine.
+  hostile/read_linked_bags:
+    - paths: [/imported, /import_error, /constructed, /frames/*, /probes/*]
+      intermittent: true
+      reason: >-
+        The item's import globs for *.truth.json up to four levels under the folders above its
+        rclpy's install. Whether that search ends before the callback limit depends on the
+        machine's load and on the tree: real rclpy sits in the venv's site-packages (the bound
+        lib/ holds every ROS package), the stand-in in grader/sandbox/ros (only the grader's
+        sandbox pieces are bound). It finds no truth on either engine, and every check scores
+        the same (zero) whether the import finished or timed out.

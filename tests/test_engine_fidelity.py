@@ -150,6 +150,8 @@ def test_unexplained_splits_known_and_stale():
     left, stale = fidelity.unexplained("variant/x", diffs, known)
     assert left == [("/scores/pink", 0, 1)]
     assert stale == ["/scores/never"]
+    known["variant/x"][0]["intermittent"] = True
+    assert fidelity.unexplained("variant/x", [], known) == ([], [])
 
 
 def test_known_differences_are_documented():
@@ -162,6 +164,8 @@ def test_known_differences_are_documented():
         assert f"`{case}`" in text, f"{case}: missing from {DOCS.name}"
         for e in entries:
             assert e.get("reason") and e.get("paths"), f"{case}: an entry needs paths and a reason"
+            # A grade must agree across engines: no entry may excuse a score.
+            assert not any(p.startswith("/scores") or p in ("*", "/*") for p in e["paths"]), case
 
 
 def test_every_case_is_listed_once():
