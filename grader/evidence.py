@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from grader.recordings.model import Cloud
+from grader.recordings.pointindex import PointIndex
 from grader.recordings.truth import TruthFrame
 
 
@@ -62,6 +63,8 @@ class PublishedCloud:
     fields: list[dict[str, Any]]
     cloud: Cloud | None  # None when it could not be decoded
     problem: str | None = None  # why it is malformed, if it is
+    # What the checks worked out from this cloud once (e.g. its rows matched to the input).
+    derived: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
 
 @dataclass
@@ -168,6 +171,9 @@ class FrameTruth:
     truth: TruthFrame | None
     plane_index: np.ndarray | None = None  # int16 per point: index into truth.planes or -1
     cylinder_index: np.ndarray | None = None  # int16 per point: index into truth.cylinders or -1
+    point_index: PointIndex | None = None  # the finite rows keyed by their bits (parsed cache)
+    # Per-frame structures the checks share (box masks, grid cells), computed once.
+    derived: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
 
 
 @dataclass

@@ -58,13 +58,17 @@ def recording_paths(opts: GradeOptions) -> list[tuple[str, Path, Path | None]]:
 
 def load_recording(
     name: str, path: Path, truth_path: Path | None, topic: str, frame_root: Path,
-    progress=None,
+    progress=None, seconds: dict[str, float] | None = None,
 ) -> GradedRecording:
-    """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs."""
+    """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs.
+
+    ``seconds["labels"]`` (when given) accumulates the time spent on labels and point indexes.
+    """
     from grader.recordings.cloud import decode_cloud
     from grader.recordings.framecache import cached_frames
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
+    from grader.recordings.pointindex import PointIndex
     from grader.recordings.reader import read_clouds
     from grader.recordings.truth import load_truth
 
@@ -79,9 +83,13 @@ def load_recording(
         cloud = decode_cloud(msg)
         tf = by_stamp.get(msg.stamp_ns)
         plane_idx = cyl_idx = None
+        t0 = time.monotonic()
         if tf is not None:
             plane_idx, cyl_idx = label_points(cloud.xyz, tf)
-        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
+        index = PointIndex.build(cloud.xyz)
+        if seconds is not None:
+            seconds["labels"] = round(seconds.get("labels", 0.0) + time.monotonic() - t0, 4)
+        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx, index))
         if progress is not None:  # (task, done, total): frames decoded so far
             progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
     rec = RecordingTruth(name, str(path), frames)
@@ -182,7 +190,8 @@ class Pipeline:
         for name, path, truth_path in recording_paths(self.opts):
             self.progress.step("decode", name)
             self.recordings[name] = load_recording(name, path, truth_path, self.rubric.topic, root,
-                                                   progress=self.progress.frame)
+                                                   progress=self.progress.frame,
+                                                   seconds=self.seconds)
         self._timed("decode", t0)
 
     def timing_frames(self) -> Path | None:
@@ -339,7 +348,9 @@ class Pipeline:
             if fn is None:
                 raise KeyError(f"rubric check {spec.id!r} has no implementation")
             self.progress.step("check", spec.name)
+            t1 = time.monotonic()
             res = fn(ctx, dict(spec.params))
+            self._timed(f"check:{spec.id}", t1)
             res.id, res.category, res.max_score = spec.id, spec.category, spec.points
             res.name = spec.name
             res.score = float(min(max(res.score, 0.0), spec.points))

@@ -14,6 +14,7 @@ import yaml
 
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
+from grader.checks.common import finite_rows, in_box
 
 QUOTE = 72  # characters of a code line quoted in a question
 PIPELINE_ROLES = ("box", "voxel", "normals", "plane", "cluster", "cylinder", "hsv", "classify")
@@ -371,9 +372,7 @@ def inlier_ratios(truths: dict[str, Any], box: tuple[list[float], list[float]] |
             if ft.truth is None or ft.plane_index is None or ft.cylinder_index is None:
                 continue
             xyz = np.asarray(ft.cloud.xyz)
-            fin = np.isfinite(xyz).all(axis=1)
-            inb = fin & np.all(np.where(fin[:, None], xyz, 0) >= lo, axis=1) & np.all(
-                np.where(fin[:, None], xyz, 0) <= hi, axis=1)
+            inb = finite_rows(xyz) & in_box(xyz, lo, hi)
             n = int(inb.sum())
             if n == 0:
                 continue

@@ -7,7 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from grader.evidence import FrameRun, PublishedCloud, RunEvidence
+from grader.evidence import FrameRun, FrameTruth, PublishedCloud, RunEvidence
+from grader.recordings.pointindex import PointIndex, PointMatch
+from grader.recordings.pointindex import finite_rows as finite_rows  # re-exported
+from grader.recordings.pointindex import row_keys as row_keys  # re-exported for the checks
 
 SKELETON_BOX = (np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0]))
 SKELETON_VOXEL = 0.02
@@ -80,24 +83,77 @@ def config_voxel(config: dict[str, Any]) -> tuple[float, str] | None:
 
 
 def finite_points(cloud_xyz: np.ndarray) -> np.ndarray:
-    return cloud_xyz[np.isfinite(cloud_xyz).all(axis=1)]
+    return cloud_xyz[finite_rows(cloud_xyz)]
 
 
-def row_keys(xyz: np.ndarray) -> np.ndarray:
-    """One uint64 key per float32 row, equal exactly when the rows' bits are equal.
+def frame_index(ft: FrameTruth) -> PointIndex:
+    """The frame's input rows keyed by their bits (from the parsed cache, or built once)."""
+    if ft.point_index is None:
+        ft.point_index = PointIndex.build(ft.cloud.xyz)
+    return ft.point_index
 
-    The three 32-bit patterns are mixed with odd multipliers; a collision between two
-    different rows is about as likely as 1 in 2**64, far below anything a check could notice,
-    and integer keys make ``np.isin``/``np.unique`` an order of magnitude faster than row-wise.
+
+def finite_input(ft: FrameTruth) -> np.ndarray:
+    """The frame's finite input points in cloud order (what ``finite_points`` returns), once."""
+    got = ft.derived.get("finite")
+    if got is None:
+        ix = frame_index(ft)
+        got = ft.derived["finite"] = ix.xyz[ix.rows]
+    return got
+
+
+def input_in_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``in_box`` over :func:`finite_input`, computed once per frame and box."""
+    key = ("in_box", tuple(np.asarray(lo, float).tolist()), tuple(np.asarray(hi, float).tolist()))
+    got = ft.derived.get(key)
+    if got is None:
+        got = ft.derived[key] = in_box(finite_input(ft), lo, hi)
+    return got
+
+
+def input_match(ft: FrameTruth, pc: PublishedCloud, hint: np.ndarray | None = None) -> PointMatch:
+    """The finite rows of a published cloud matched to the frame's input rows, once.
+
+    Args:
+        ft: The input frame the cloud was published for.
+        pc: The published cloud (decoded).
+        hint: Ascending cloud indices the rows are likely copies of (only makes it faster).
+
+    Returns:
+        The match of ``finite_points(pc.cloud.xyz)`` against the input.
     """
-    a = np.ascontiguousarray(np.asarray(xyz, dtype=np.float32).reshape(-1, 3)).view(np.uint32)
-    a = a.astype(np.uint64)
-    with np.errstate(over="ignore"):
-        k = a[:, 0] * np.uint64(0x9E3779B97F4A7C15)
-        k ^= (a[:, 1] + np.uint64(0x632BE59BD9B4E019)) * np.uint64(0xBF58476D1CE4E5B9)
-        k ^= (a[:, 2] + np.uint64(0x85EBCA77C2B2AE63)) * np.uint64(0x94D049BB133111EB)
-        k ^= k >> np.uint64(31)
-    return k
+    key = ("input_match", id(ft))
+    got = pc.derived.get(key)
+    if got is None:
+        assert pc.cloud is not None
+        got = pc.derived[key] = frame_index(ft).lookup(finite_points(pc.cloud.xyz), hint)
+    return got
+
+
+def sorted_unique(a: np.ndarray) -> np.ndarray:
+    """``np.unique(a)`` for a 1-D array by one sort (numpy's hashed unique is far slower)."""
+    s = np.sort(np.asarray(a).reshape(-1))
+    keep = np.ones(len(s), dtype=bool)
+    keep[1:] = s[1:] != s[:-1]
+    return s[keep]
+
+
+def held(table: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``np.isin(table, values)`` for a sorted unique ``table``, by searching ``table`` only.
+
+    Args:
+        table: Sorted unique values (e.g. from :func:`sorted_unique`).
+        values: Any values; usually many more than ``table`` holds.
+
+    Returns:
+        Per entry of ``table``, whether ``values`` holds it.
+    """
+    out = np.zeros(len(table), dtype=bool)
+    if len(table) == 0 or len(values) == 0:
+        return out
+    pos = np.minimum(np.searchsorted(table, values), len(table) - 1)
+    out[pos[table[pos] == values]] = True
+    return out
 
 
 def cell_keys(cells: np.ndarray) -> np.ndarray:
@@ -108,7 +164,16 @@ def cell_keys(cells: np.ndarray) -> np.ndarray:
 
 
 def in_box(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    return np.all((xyz >= lo) & (xyz <= hi), axis=1)
+    """Per row of ``xyz`` (N, 3), whether ``lo <= p <= hi`` in every axis (NaN: outside).
+
+    Column by column: numpy reduces a short last axis slowly.
+    """
+    xyz = np.asarray(xyz).reshape(-1, 3)
+    lo, hi = np.broadcast_to(lo, 3), np.broadcast_to(hi, 3)
+    out = (xyz[:, 0] >= lo[0]) & (xyz[:, 0] <= hi[0])
+    for ax in (1, 2):
+        out &= (xyz[:, ax] >= lo[ax]) & (xyz[:, ax] <= hi[ax])
+    return out
 
 
 def cloud_topics(run: RunEvidence, recording: str | None = None) -> list[str]:

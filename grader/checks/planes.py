@@ -9,10 +9,19 @@ from typing import Any
 import numpy as np
 
 from grader.checks.base import CheckContext, CheckResult, register
+from grader.checks.common import (
+    finite_input,
+    finite_rows,
+    frame_index,
+    held,
+    input_in_box,
+    input_match,
+    sorted_unique,
+)
 from grader.checks.conventions import pick_probe, probe_seed, read_plane_return
 from grader.checks.matching import box_of, frame_error, graded_recordings, pair_frames, run_problem
 from grader.evidence import FrameRun, FrameTruth, ProbeSpec, PublishedCloud
-from grader.recordings.labels import label_points
+from grader.recordings.labels import LABEL_DEFAULTS, label_points
 
 CATEGORY = "plane_segmentation"
 REMOVABLE = ("floor", "ceiling", "table")
@@ -118,7 +127,7 @@ def _dilate(cells: np.ndarray, k: int) -> np.ndarray:
         return cells
     r = np.arange(-k, k + 1, dtype=np.int64)
     offs = ((r[:, None, None] << 42) + (r[None, :, None] << 21) + r[None, None, :]).reshape(-1)
-    return np.unique((cells[:, None] + offs[None, :]).reshape(-1))
+    return sorted_unique((cells[:, None] + offs[None, :]).reshape(-1))
 
 
 @dataclass
@@ -131,30 +140,52 @@ class FrameTruthCells:
     kinds: dict[int, str]
 
 
+def _cached_labels_fit(params: dict[str, Any]) -> bool:
+    """Whether the parsed cache's labels were made with these tolerances (the defaults)."""
+    want = (params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"])
+    return tuple(float(x) for x in want) == LABEL_DEFAULTS
+
+
+def _input_labels(ft: FrameTruth, params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Plane and cylinder labels of the finite input rows (cloud order), computed once."""
+    key = ("labels", params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"])
+    got = ft.derived.get(key)
+    if got is None:
+        assert ft.truth is not None
+        rows = frame_index(ft).rows
+        if (
+            ft.plane_index is not None
+            and ft.cylinder_index is not None
+            and len(ft.plane_index) == len(ft.cloud.xyz)
+        ):
+            got = (np.asarray(ft.plane_index)[rows], np.asarray(ft.cylinder_index)[rows])
+        else:
+            got = label_points(
+                finite_input(ft), ft.truth,
+                params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"],
+            )
+        ft.derived[key] = got
+    return got
+
+
+def _input_cells(ft: FrameTruth, grid: float) -> np.ndarray:
+    """Grid cells of the finite input rows (cloud order), computed once per grid."""
+    key = ("cells", grid)
+    got = ft.derived.get(key)
+    if got is None:
+        got = ft.derived[key] = _cells(finite_input(ft).astype(np.float64), grid)
+    return got
+
+
 def truth_cells(ft: FrameTruth, params: dict[str, Any]) -> FrameTruthCells:
     """Cells of the input frame's truth planes and cylinders inside the box."""
     assert ft.truth is not None
     lo, hi = box_of(params)
-    xyz = np.asarray(ft.cloud.xyz, dtype=np.float64)
-    fin = np.isfinite(xyz).all(axis=1)
-    inbox = (
-        fin
-        & np.all(np.where(fin[:, None], xyz, 0) >= lo, axis=1)
-        & np.all(np.where(fin[:, None], xyz, 0) <= hi, axis=1)
-    )
-    if (
-        ft.plane_index is not None
-        and ft.cylinder_index is not None
-        and len(ft.plane_index) == len(xyz)
-    ):
-        pi, ci = np.asarray(ft.plane_index), np.asarray(ft.cylinder_index)
-    else:
-        pi, ci = label_points(
-            xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
-        )
-    p = xyz[inbox]
+    pi, ci = _input_labels(ft, params)
+    inbox = input_in_box(ft, lo, hi)
+    p = finite_input(ft)[inbox].astype(np.float64)
     pi, ci = pi[inbox], ci[inbox]
-    cells = _cells(p, float(params["grid"]))
+    cells = _input_cells(ft, float(params["grid"]))[inbox]
     kinds = {k: pl.kind for k, pl in enumerate(ft.truth.planes)}
     near_removable = np.zeros(len(p), dtype=bool)
     for pl in ft.truth.planes:
@@ -164,10 +195,11 @@ def truth_cells(ft: FrameTruth, params: dict[str, Any]) -> FrameTruthCells:
             near_removable |= np.abs(p @ np.array([a, b, c]) + d) / nrm <= float(
                 params["plane_margin"]
             )
-    removable = {k: np.unique(cells[pi == k]) for k, kind in kinds.items() if kind in REMOVABLE}
-    walls = {k: np.unique(cells[pi == k]) for k, kind in kinds.items() if kind == "wall"}
+    removable = {k: sorted_unique(cells[pi == k]) for k, kind in kinds.items() if kind in REMOVABLE}
+    walls = {k: sorted_unique(cells[pi == k]) for k, kind in kinds.items() if kind == "wall"}
     cyls = {
-        j: np.unique(cells[(ci == j) & ~near_removable]) for j in range(len(ft.truth.cylinders))
+        j: sorted_unique(cells[(ci == j) & ~near_removable])
+        for j in range(len(ft.truth.cylinders))
     }
     mc = int(params["min_cells"])
     return FrameTruthCells(
@@ -212,6 +244,45 @@ def _last_cloud(fr: FrameRun, topic: str) -> PublishedCloud | None:
     return clouds[-1] if clouds else None
 
 
+def _published_labels(
+    ft: FrameTruth, pc: PublishedCloud, xyz: np.ndarray, params: dict[str, Any]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Labels and grid cells of a published cloud's finite rows ``xyz`` (float64).
+
+    Rows that are exact copies of input rows take the input's labels and cells (the same
+    numbers label_points and _cells give them); only the others are labelled here.
+    """
+    assert ft.truth is not None and pc.cloud is not None
+    grid = float(params["grid"])
+    if len(xyz) == 0:
+        return (np.zeros(0, np.int16), np.zeros(0, np.int16), np.zeros(0, np.int64))
+    if pc.cloud.xyz.dtype != np.float32 or not _cached_labels_fit(params):
+        pi, ci = label_points(
+            xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
+        )
+        return pi, ci, _cells(xyz, grid)
+    ix = frame_index(ft)
+    lo, hi = box_of(params)
+    match = input_match(ft, pc, ix.rows[input_in_box(ft, lo, hi)])
+    found = match.found
+    # Position of each found row among the finite input rows.
+    at = np.searchsorted(ix.rows, match.index[found])
+    in_pi, in_ci = _input_labels(ft, params)
+    pi = np.empty(len(xyz), np.int16)
+    ci = np.empty(len(xyz), np.int16)
+    pcells = np.empty(len(xyz), np.int64)
+    pi[found], ci[found] = in_pi[at], in_ci[at]
+    pcells[found] = _input_cells(ft, grid)[at]
+    if not found.all():
+        rest = ~found
+        pi[rest], ci[rest] = label_points(
+            xyz[rest], ft.truth, params["plane_tol"], params["cylinder_tol"],
+            params["noise_per_z2"],
+        )
+        pcells[rest] = _cells(xyz[rest], grid)
+    return pi, ci, pcells
+
+
 def judge_frame(
     ft: FrameTruth,
     fr: FrameRun | None,
@@ -239,19 +310,16 @@ def judge_frame(
         return FrameOutcome(ft.index, False, why=why)
     assert pc.cloud is not None
     xyz = np.asarray(pc.cloud.xyz, dtype=np.float64).reshape(-1, 3)
-    fin = np.isfinite(xyz).all(axis=1)
+    fin = finite_rows(xyz)
     xyz = xyz[fin]
     out = FrameOutcome(ft.index, True, points=len(xyz), nan_dropped=int((~fin).sum()))
-    pi, ci = label_points(
-        xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
-    )
-    pcells = _cells(xyz, float(params["grid"])) if len(xyz) else np.zeros(0, dtype=np.int64)
+    pi, ci, pcells = _published_labels(ft, pc, xyz, params)
     k, kw = int(params["kept_neighbourhood"]), int(params["wall_neighbourhood"])
     reasons = []
     if cells.removable:
         total = left = 0
         for p, tc in cells.removable.items():
-            still = np.isin(tc, pcells[pi == p])
+            still = held(tc, pcells[pi == p])
             total += len(tc)
             left += int(still.sum())
             out.per_plane[f"{cells.kinds[p]}#{p}"] = 1.0 - float(still.mean())
@@ -259,13 +327,13 @@ def judge_frame(
     if cells.cylinders:
         total = kept = 0
         for j, tc in cells.cylinders.items():
-            kept += int(np.isin(tc, _dilate(np.unique(pcells[ci == j]), k)).sum())
+            kept += int(held(tc, _dilate(sorted_unique(pcells[ci == j]), k)).sum())
             total += len(tc)
         out.kept = kept / total
     if cells.walls:
         total = kept = 0
         for w, tc in cells.walls.items():
-            kept += int(np.isin(tc, _dilate(np.unique(pcells[pi == w]), kw)).sum())
+            kept += int(held(tc, _dilate(sorted_unique(pcells[pi == w]), kw)).sum())
             total += len(tc)
         out.wall_kept = kept / total
     rf, kf, wf = (

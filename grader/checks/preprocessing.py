@@ -14,12 +14,18 @@ from grader.checks.common import (
     cloud_topics,
     config_box,
     config_voxel,
+    finite_input,
     finite_points,
+    finite_rows,
+    frame_index,
     in_box,
+    input_in_box,
+    input_match,
     latest_cloud,
     not_run_reason,
     points_from_return,
     row_keys,
+    sorted_unique,
 )
 from grader.checks.timing import simulate_playback
 from grader.evidence import ProbeSpec
@@ -98,9 +104,14 @@ def _selection_match(sel: np.ndarray, pts: np.ndarray, expect: np.ndarray) -> tu
     else:
         keys = row_keys(sel)
         got = np.isin(row_keys(pts), keys)
-        extra = len(sel) - int(got.sum())
-        if extra > 0:
-            return False, f"{extra} returned points are not input points"
+        return _got_match(got, expect, len(sel) - int(got.sum()))
+    return _got_match(got, expect, 0)
+
+
+def _got_match(got: np.ndarray, expect: np.ndarray, extra: int) -> tuple[bool, str]:
+    """Compare the input points a selection holds with those expected (``extra``: foreign)."""
+    if extra > 0:
+        return False, f"{extra} returned points are not input points"
     missing = int((expect & ~got).sum())
     wrong = int((got & ~expect).sum())
     if missing == 0 and wrong == 0:
@@ -142,7 +153,7 @@ def check_box_filter(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
 
 
 def _frames_with_inputs(ctx: CheckContext):
-    """Each frame the node ran on, with the finite input points the grader decoded for it."""
+    """Each frame the node ran on, with the input frame the grader decoded for it."""
     for name, truth in ctx.truths.items():
         rec = ctx.run.recordings.get(name)
         if rec is None:
@@ -151,7 +162,7 @@ def _frames_with_inputs(ctx: CheckContext):
         for fr in rec.frames:
             src = inputs.get(fr.index)
             if src is not None:
-                yield fr, finite_points(src.cloud.xyz)
+                yield fr, src
 
 
 def _latest_clouds(fr):
@@ -164,27 +175,30 @@ def _latest_clouds(fr):
 
 def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
     per_topic: dict[str, dict[str, Any]] = {}
-    for fr, pts in _frames_with_inputs(ctx):
-        keys = None
+    for fr, src in _frames_with_inputs(ctx):
+        expect = hint = None
         for topic, pc in _latest_clouds(fr):
-            q = finite_points(pc.cloud.xyz)
-            if len(q) == 0:
+            n_q = int(finite_rows(pc.cloud.xyz).sum())
+            if n_q == 0:
                 continue
-            if keys is None:
-                keys = row_keys(pts)
-            is_input = np.isin(row_keys(q), keys)
+            if expect is None:
+                expect = input_in_box(src, lo, hi)
+                hint = frame_index(src).rows[expect]
+            # Published rows matched to the input rows by their bits (the box stage is
+            # usually an exact, in-order copy of the input rows inside the box: no search).
+            match = input_match(src, pc, hint)
             stats = per_topic.setdefault(topic, {"frames": 0, "exact": 0, "selection": 0})
             stats["frames"] += 1
-            if is_input.mean() < 0.999:
+            if match.found.mean() < 0.999:
                 continue  # not a selection of input points (e.g. voxel averages)
             stats["selection"] += 1
-            expect = in_box(pts, lo, hi)
-            ok, _ = _selection_match(q, pts, expect)
+            got = match.selected()
+            ok, _ = _got_match(got, expect, n_q - int(got.sum()))
             if not ok:
                 # A tolerance of one point in a thousand absorbs points exactly on a face.
-                inside = int(np.isin(row_keys(pts[expect]), row_keys(q)).sum())
-                ok = abs(len(q) - int(expect.sum())) <= max(
-                    1, 0.001 * len(q)
+                inside = int((got & expect).sum())
+                ok = abs(n_q - int(expect.sum())) <= max(
+                    1, 0.001 * n_q
                 ) and inside >= 0.999 * int(expect.sum())
             stats["exact"] += int(ok)
     lines = []
@@ -240,20 +254,35 @@ def ctx_seed(ctx: CheckContext) -> int:
 # -- voxel grid ------------------------------------------------------------------------------
 
 
-def _voxel_fit(q: np.ndarray, source: np.ndarray, v: float) -> tuple[float, float, str]:
-    """(count ratio error, fraction of outputs inside an occupied voxel, grid origin used)."""
+def _voxel_fit(
+    q: np.ndarray, source: np.ndarray, v: float, memo: dict | None = None
+) -> tuple[float, float, str]:
+    """(count ratio error, fraction of outputs inside an occupied voxel, grid origin used).
+
+    ``memo`` keeps the occupied cells of ``source`` per voxel size and origin, for several
+    clouds compared with the same source.
+    """
+    memo = {} if memo is None else memo
     best = (np.inf, 0.0, "")
-    for origin_name, origin in (
-        ("0", np.zeros(3)),
-        ("min", source.min(axis=0)),
-        ("half", np.full(3, v / 2)),
-    ):
-        occ_keys = np.unique(cell_keys(np.floor((source - origin) / v)))
+    for origin_name in ("0", "min", "half"):
+        occ_keys = memo.get((v, origin_name))
+        if occ_keys is None:
+            origin = {"0": np.zeros(3), "min": source.min(axis=0), "half": np.full(3, v / 2)}[
+                origin_name
+            ]
+            occ_keys = sorted_unique(cell_keys(np.floor((source - origin) / v)))
+            memo[(v, origin_name)] = occ_keys
+            memo[(v, origin_name, "origin")] = origin
+        origin = memo[(v, origin_name, "origin")]
         if len(occ_keys) == 0:
             continue
         err = abs(len(q) - len(occ_keys)) / len(occ_keys)
         q_keys = cell_keys(np.floor((q - origin) / v))
-        inside = float(np.isin(q_keys, occ_keys).mean()) if len(q) else 0.0
+        if len(q):
+            pos = np.minimum(np.searchsorted(occ_keys, q_keys), len(occ_keys) - 1)
+            inside = float((occ_keys[pos] == q_keys).mean())
+        else:
+            inside = 0.0
         if (err, -inside) < (best[0], -best[1]):
             best = (err, inside, origin_name)
     return best
@@ -303,15 +332,20 @@ def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
     """Compare each published cloud with the voxels of the box stage it came from."""
     lo, hi, _ = _box_from_config(ctx)
     out: dict[str, dict[str, Any]] = {}
-    for fr, pts in _frames_with_inputs(ctx):
-        boxed = pts[in_box(pts, lo, hi)].astype(np.float64)
-        if len(boxed) == 0:
-            continue
+    for fr, src in _frames_with_inputs(ctx):
+        boxed = None
+        memo: dict = {}
         for topic, pc in _latest_clouds(fr):
+            if boxed is None:
+                boxed = finite_input(src)[input_in_box(src, lo, hi)].astype(np.float64)
+            if len(boxed) == 0:
+                break
             q = finite_points(pc.cloud.xyz).astype(np.float64)
             if len(q) == 0 or len(q) >= 0.9 * len(boxed):
                 continue  # not downsampled
-            best = min(((_voxel_fit(q, boxed, v), v) for v in sizes), key=lambda t: t[0][0])
+            best = min(
+                ((_voxel_fit(q, boxed, v, memo), v) for v in sizes), key=lambda t: t[0][0]
+            )
             (err, inside, origin), v = best
             st = out.setdefault(
                 topic,

@@ -65,4 +65,6 @@ class Cloud:
 
     def finite(self) -> np.ndarray:
         """Boolean mask of points whose x, y and z are all finite."""
-        return np.isfinite(self.xyz).all(axis=1)
+        from grader.recordings.pointindex import finite_rows
+
+        return finite_rows(self.xyz)

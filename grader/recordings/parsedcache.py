@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -18,9 +19,11 @@ import numpy as np
 from grader.evidence import FrameTruth, RecordingTruth
 from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud
+from grader.recordings.pointindex import FIELDS, PointIndex
 from grader.recordings.truth import Truth
 
-FORMAT = "parsed-cache/1"
+FORMAT = "parsed-cache/2"
+META = "meta.json"
 
 
 def parsed_root(frame_root: Path) -> Path:
@@ -33,57 +36,75 @@ def _key(path: Path, topic: str, truth_path: Path | None) -> str:
     h.update(FORMAT.encode())
     if truth_path is not None:
         h.update(Path(truth_path).read_bytes())
-    # Labels depend on the labeller's code: a change there must not reuse stale labels.
-    h.update(Path(__file__).with_name("labels.py").read_bytes())
+    # Labels and the point index depend on their code: a change must not reuse stale ones.
+    for module in ("labels.py", "pointindex.py"):
+        h.update(Path(__file__).with_name(module).read_bytes())
     return h.hexdigest()
 
 
 def load_parsed(
     name: str, path: Path, topic: str, truth: Truth | None, truth_path: Path | None, root: Path
 ) -> RecordingTruth | None:
-    """The cached decoded recording, or None when there is none (or it is stale)."""
-    f = root / f"{_key(path, topic, truth_path)}.npz"
-    if not f.is_file():
-        return None
+    """The cached decoded recording, or None when there is none (or it is stale).
+
+    The arrays are memory-mapped read-only, so a second grade reads only what its checks use.
+    """
+    folder = root / _key(path, topic, truth_path)
     try:
-        with np.load(f, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            by_stamp = truth.by_stamp() if truth else {}
-            frames = []
-            for i, m in enumerate(meta["frames"]):
-                rgb = z[f"rgb{i}"] if m["has_rgb"] else None
-                cloud = Cloud(z[f"xyz{i}"], rgb, m["height"], m["width"], m["stamp_ns"], m["frame_id"])
-                plane = z[f"plane{i}"] if m["labels"] else None
-                cyl = z[f"cyl{i}"] if m["labels"] else None
-                frames.append(FrameTruth(m["index"], m["stamp_ns"], cloud,
-                                         by_stamp.get(m["stamp_ns"]), plane, cyl))
-    except (OSError, ValueError, KeyError):
+        meta = json.loads((folder / META).read_text("utf-8"))
+        if meta.get("format") != FORMAT:
+            return None
+        by_stamp = truth.by_stamp() if truth else {}
+
+        def arr(n: str) -> np.ndarray:
+            a = np.load(folder / f"{n}.npy", mmap_mode="r", allow_pickle=False)
+            return a.view(np.ndarray)  # a plain read-only array over the mapping
+
+        frames = []
+        for i, m in enumerate(meta["frames"]):
+            rgb = arr(f"rgb{i}") if m["has_rgb"] else None
+            xyz = arr(f"xyz{i}")
+            cloud = Cloud(xyz, rgb, m["height"], m["width"], m["stamp_ns"], m["frame_id"])
+            plane = arr(f"plane{i}") if m["labels"] else None
+            cyl = arr(f"cyl{i}") if m["labels"] else None
+            index = PointIndex.from_arrays({f: arr(f"{f}{i}") for f in FIELDS}, xyz)
+            frames.append(FrameTruth(m["index"], m["stamp_ns"], cloud,
+                                     by_stamp.get(m["stamp_ns"]), plane, cyl, index))
+    except (OSError, ValueError, KeyError, TypeError):
         return None
     return RecordingTruth(name, str(path), frames)
 
 
 def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | None, root: Path) -> None:
-    """Store a decoded recording atomically (concurrent batch children may race; last wins)."""
+    """Store a decoded recording, with each frame's point index (built here when missing).
+
+    The folder is written privately and renamed into place, so a reader never sees half of
+    it; when concurrent batch children race, the first rename wins.
+    """
     root.mkdir(parents=True, exist_ok=True)
-    arrays: dict[str, np.ndarray] = {}
-    metas = []
-    for i, fr in enumerate(rec.frames):
-        arrays[f"xyz{i}"] = fr.cloud.xyz
-        if fr.cloud.rgb is not None:
-            arrays[f"rgb{i}"] = fr.cloud.rgb
-        labels = fr.plane_index is not None and fr.cylinder_index is not None
-        if labels:
-            arrays[f"plane{i}"] = fr.plane_index
-            arrays[f"cyl{i}"] = fr.cylinder_index
-        metas.append({"index": fr.index, "stamp_ns": fr.stamp_ns, "height": fr.cloud.height,
-                      "width": fr.cloud.width, "frame_id": fr.cloud.frame_id,
-                      "has_rgb": fr.cloud.rgb is not None, "labels": labels})
-    arrays["meta"] = np.array(json.dumps({"format": FORMAT, "frames": metas}))
-    fd, tmp = tempfile.mkstemp(dir=root, suffix=".part")
+    dest = root / _key(path, topic, truth_path)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".part", dir=root))
     try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, root / f"{_key(path, topic, truth_path)}.npz")
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        metas = []
+        for i, fr in enumerate(rec.frames):
+            if fr.point_index is None:
+                fr.point_index = PointIndex.build(fr.cloud.xyz)
+            arrays = {"xyz": fr.cloud.xyz, **fr.point_index.arrays()}
+            if fr.cloud.rgb is not None:
+                arrays["rgb"] = fr.cloud.rgb
+            labels = fr.plane_index is not None and fr.cylinder_index is not None
+            if labels:
+                arrays["plane"] = fr.plane_index
+                arrays["cyl"] = fr.cylinder_index
+            for n, a in arrays.items():
+                np.save(tmp / f"{n}{i}.npy", np.ascontiguousarray(a), allow_pickle=False)
+            metas.append({"index": fr.index, "stamp_ns": fr.stamp_ns, "height": fr.cloud.height,
+                          "width": fr.cloud.width, "frame_id": fr.cloud.frame_id,
+                          "has_rgb": fr.cloud.rgb is not None, "labels": labels})
+        (tmp / META).write_text(json.dumps({"format": FORMAT, "frames": metas}), "utf-8")
+        try:
+            os.rename(tmp, dest)
+        except OSError:  # another grade stored it first: keep that one
+            pass
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

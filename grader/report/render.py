@@ -14,6 +14,7 @@ import jinja2
 import numpy as np
 from markupsafe import Markup
 
+from grader.checks.common import finite_input, frame_index, input_in_box
 from grader.errors import GraderError
 from grader.report import svg
 
@@ -261,11 +262,9 @@ def stage_counts(evidence, truths: dict[str, Any], box: tuple[np.ndarray, np.nda
             row: dict[str, Any] = {"frame": fr.index, "ok": fr.ok, "counts": {}}
             src = inputs.get(fr.index)
             if src is not None:
-                xyz = np.asarray(src.cloud.xyz)
-                fin = np.isfinite(xyz).all(axis=1)
-                row["input"] = int(fin.sum())
-                p = xyz[fin]
-                row["box"] = int((np.all(p >= lo, axis=1) & np.all(p <= hi, axis=1)).sum())
+                # The checks' cached finite rows and box mask of this frame.
+                row["input"] = len(finite_input(src))
+                row["box"] = int(input_in_box(src, lo, hi).sum())
             for t in topics:
                 clouds = fr.clouds_on(t)
                 if clouds:
@@ -355,14 +354,17 @@ def label_rows(details: dict[str, Any], truths: dict[str, Any], box) -> list[dic
                 elif d.get("false_positive"):
                     row["truth"] = "(no cylinder there)"
                 if src is not None and src.cloud.rgb is not None and svg._finite(d.get("x"), d.get("z")):
-                    xyz = np.asarray(src.cloud.xyz)
-                    fin = np.isfinite(xyz).all(axis=1)
+                    # The finite rows only, in cloud order (the same points, summed in order).
+                    xyz = finite_input(src)
+                    rgb = src.derived.get("finite_rgb")
+                    if rgb is None:
+                        rgb = src.derived["finite_rgb"] = np.asarray(src.cloud.rgb)[
+                            frame_index(src).rows]
                     r = float(d.get("r") or 0.055) + 0.01
-                    with np.errstate(invalid="ignore"):
-                        sel = fin & ((xyz[:, 0] - d["x"]) ** 2 + (xyz[:, 2] - d["z"]) ** 2 <= r * r)
-                        sel &= (xyz[:, 1] >= lo[1]) & (xyz[:, 1] <= hi[1])
+                    sel = (xyz[:, 0] - d["x"]) ** 2 + (xyz[:, 2] - d["z"]) ** 2 <= r * r
+                    sel &= (xyz[:, 1] >= lo[1]) & (xyz[:, 1] <= hi[1])
                     if sel.sum() >= 5:
-                        m = np.asarray(src.cloud.rgb)[sel].astype(float).mean(axis=0) / 255.0
+                        m = rgb[sel].astype(float).mean(axis=0) / 255.0
                         h, s, v = _hsv(m)
                         row.update(rgb=[int(round(c * 255)) for c in m], h=h, s=s, v=v,
                                    points=int(sel.sum()))

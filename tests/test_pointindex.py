@@ -1,0 +1,195 @@
+"""The index-based structures the checks use agree with the set operations they replace."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from grader.checks.common import held, row_keys, sorted_unique
+from grader.evidence import FrameTruth, RecordingTruth
+from grader.recordings.labels import label_points
+from grader.recordings.model import Cloud
+from grader.recordings.parsedcache import load_parsed, save_parsed
+from grader.recordings.pointindex import PointIndex
+from grader.recordings.truth import Cylinder, Plane, Truth, TruthFrame
+
+FLOOR = Plane("floor", [0.0, -1.0, 0.0, 0.30])
+WALL = Plane("wall", [0.0, 0.0, -1.0, 2.0])
+TILTED = Plane("table", [0.1, -0.99, 0.05, 0.10])
+CYLS = [
+    Cylinder("red", [0.0, 0.10, 1.0], [0.0, -1.0, 0.0], 0.055, 0.40, 100),
+    # Close beside the first (a point can be in reach of both) and tilted.
+    Cylinder("pink", [0.12, 0.10, 1.02], [0.05, -1.0, 0.02], 0.055, 0.40, 100),
+    Cylinder("blue", [-0.5, 0.0, 3.0], [0.0, -1.0, 0.0], 0.055, 0.40, 100),
+]
+
+
+def _tricky_cloud(rng: np.random.Generator) -> np.ndarray:
+    """An organized-cloud-like (N, 3) float32 array with every case a row match can get wrong.
+
+    NaN rows, rows with a single NaN, exact duplicate rows at different indices, +0.0 and -0.0
+    (different bits, equal floats), and rows one ulp apart.
+    """
+    xyz = rng.normal(0.0, 1.0, (4000, 3)).astype(np.float32)
+    xyz[rng.random(len(xyz)) < 0.2] = np.nan
+    xyz[::97, 1] = np.nan
+    xyz[100:110] = xyz[200:210]  # duplicates
+    xyz[300] = [0.0, 0.5, 1.0]
+    xyz[301] = [-0.0, 0.5, 1.0]
+    xyz[302] = xyz[303]
+    xyz[302, 2] = np.nextafter(xyz[303, 2], np.float32(np.inf))
+    return xyz
+
+
+def _finite(xyz: np.ndarray) -> np.ndarray:
+    return xyz[np.isfinite(xyz).all(axis=1)]
+
+
+def _queries(xyz: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    fin = np.flatnonzero(np.isfinite(xyz).all(axis=1))
+    foreign = rng.normal(5.0, 1.0, (50, 3)).astype(np.float32)
+    return {
+        "in order": xyz[fin[fin % 3 == 0]],
+        "shuffled with foreign rows": rng.permutation(
+            np.concatenate([xyz[rng.choice(fin, 800, replace=False)], foreign])
+        ),
+        "one copy of a duplicate": xyz[[205, 300]],
+        "minus zero only": xyz[[301]],
+        "one ulp off": xyz[[302]],
+        "repeated rows": xyz[[205, 205, 205, 40]],
+        "float64": xyz[fin[:500]].astype(np.float64),
+        "empty": np.zeros((0, 3), np.float32),
+    }
+
+
+def test_lookup_agrees_with_isin_over_row_keys():
+    rng = np.random.default_rng(7)
+    xyz = _tricky_cloud(rng)
+    pts = _finite(xyz)
+    ix = PointIndex.build(xyz)
+    assert np.array_equal(ix.xyz[ix.rows], pts)
+    for name, q in _queries(xyz, rng).items():
+        q = _finite(q)
+        for hint in (None, ix.rows[::3]):
+            m = ix.lookup(q, hint)
+            # The old semantics: which published rows are input rows, and which input rows
+            # (every copy of a duplicate) the published cloud holds.
+            assert np.array_equal(m.found, np.isin(row_keys(q), row_keys(pts))), name
+            assert np.array_equal(m.selected(), np.isin(row_keys(pts), row_keys(q))), name
+            got = m.index[m.found]
+            assert np.array_equal(
+                xyz[got].view(np.uint32), np.asarray(q, np.float32)[m.found].view(np.uint32)
+            ), name
+
+
+def test_lookup_never_passes_a_key_collision():
+    """A foreign row with an input row's key (a forced collision) is not an input row."""
+    rng = np.random.default_rng(3)
+    xyz = rng.normal(0.0, 1.0, (50, 3)).astype(np.float32)
+    ix = PointIndex.build(xyz)
+    forged = PointIndex(ix.keys.copy(), ix.first.copy(), ix.group, ix.rows, xyz.copy())
+    forged.xyz[forged.first[0]] += 1.0  # the key stays, the bits change
+    m = forged.lookup(xyz[[ix.first[0]]])
+    assert not m.found.any()
+
+
+def test_held_and_sorted_unique_agree_with_numpy():
+    rng = np.random.default_rng(11)
+    for n in (0, 1, 50, 5000):
+        a = rng.integers(-(2**40), 2**40, n) // (2**30)
+        t = sorted_unique(a)
+        assert np.array_equal(t, np.unique(a))
+        for v in (a[: n // 2], rng.integers(-(2**12), 2**12, 300), np.zeros(0, np.int64)):
+            assert np.array_equal(held(t, v), np.isin(t, v))
+
+
+def _label_points_before(xyz, frame, plane_tol=0.03, cylinder_tol=0.02, noise_per_z2=0.005):
+    """label_points as it was before its near-point prefilter (the semantics to keep)."""
+    p = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+    n = len(p)
+    plane_index = np.full(n, -1, dtype=np.int16)
+    cylinder_index = np.full(n, -1, dtype=np.int16)
+    finite = np.isfinite(p).all(axis=1)
+    if not finite.any():
+        return plane_index, cylinder_index
+    idx = np.flatnonzero(finite)
+    q = p[idx]
+    grow = noise_per_z2 * q[:, 2] * q[:, 2]
+    best = np.full(len(q), np.inf)
+    best_cyl = np.full(len(q), -1, dtype=np.int16)
+    for k, cyl in enumerate(frame.cylinders):
+        axis = np.asarray(cyl.axis, dtype=np.float64)
+        axis = axis / np.linalg.norm(axis)
+        v = q - np.asarray(cyl.center, dtype=np.float64)
+        along = v @ axis
+        radial = np.sqrt(np.maximum(0.0, np.einsum("ij,ij->i", v, v) - along * along))
+        off = np.abs(radial - cyl.radius)
+        tol = cylinder_tol + grow
+        inside = (off <= tol) & (np.abs(along) <= cyl.height / 2 + tol) & (off < best)
+        best = np.where(inside, off, best)
+        best_cyl[inside] = k
+    cylinder_index[idx] = best_cyl
+    rng = np.linalg.norm(q, axis=1)
+    unit = q / np.maximum(rng, 1e-9)[:, None]
+    best = np.full(len(q), np.inf)
+    best_plane = np.full(len(q), -1, dtype=np.int16)
+    for k, pl in enumerate(frame.planes):
+        a, b, c, d = (float(x) for x in pl.coeffs)
+        nrm = float(np.sqrt(a * a + b * b + c * c))
+        nv = np.array([a, b, c]) / nrm
+        dist = np.abs(q @ nv + d / nrm)
+        along_ray = dist / np.maximum(np.abs(unit @ nv), 1e-3)
+        inside = (dist <= plane_tol + grow) & (along_ray < best)
+        best = np.where(inside, along_ray, best)
+        best_plane[inside] = k
+    best_plane[best_cyl >= 0] = -1
+    plane_index[idx] = best_plane
+    return plane_index, cylinder_index
+
+
+def test_label_prefilter_keeps_every_label():
+    """Points crowded at the cylinders' rims and tolerance shells, and where planes meet."""
+    rng = np.random.default_rng(5)
+    frame = TruthFrame(0, [FLOOR, WALL, TILTED], CYLS)
+    parts = []
+    for cyl in CYLS:
+        c = np.asarray(cyl.center)
+        ang = rng.uniform(0, 2 * np.pi, 20000)
+        r = cyl.radius + rng.uniform(-0.06, 0.06, len(ang))
+        h = rng.uniform(-cyl.height / 2 - 0.06, cyl.height / 2 + 0.06, len(ang))
+        parts.append(c + np.stack([r * np.cos(ang), -h, r * np.sin(ang)], axis=1))
+    parts.append(rng.uniform([-1.5, -0.5, 0.2], [1.5, 0.5, 4.0], (30000, 3)))
+    parts.append(np.stack([rng.uniform(-1, 1, 5000), np.full(5000, 0.30), np.full(5000, 2.0)],
+                          axis=1) + rng.normal(0, 0.02, (5000, 3)))
+    xyz = np.concatenate(parts)
+    xyz[::50] = np.nan
+    for pts in (xyz, xyz.astype(np.float32)):
+        for tols in ((0.03, 0.02, 0.005), (0.01, 0.005, 0.0), (0.08, 0.06, 0.02)):
+            want = _label_points_before(pts, frame, *tols)
+            got = label_points(pts, frame, *tols)
+            assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]), tols
+    assert (want[1] >= 0).sum() > 1000  # the fixture does put points on the cylinders
+
+
+def test_parsed_cache_keeps_the_point_index(tmp_path: Path):
+    rng = np.random.default_rng(9)
+    xyz = _tricky_cloud(rng)
+    tf = TruthFrame(123, [FLOOR], CYLS[:1])
+    pi, ci = label_points(xyz, tf)
+    cloud = Cloud(xyz, None, 1, len(xyz), 123, "oak")
+    rec = RecordingTruth("r", str(tmp_path / "bag"), [FrameTruth(0, 123, cloud, tf, pi, ci)])
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("x")
+    save_parsed(rec, bag, "/t", None, tmp_path / "parsed")
+    back = load_parsed("r", bag, "/t", Truth([tf]), None, tmp_path / "parsed")
+    assert back is not None
+    fr = back.frames[0]
+    want = PointIndex.build(xyz)
+    assert fr.point_index is not None
+    for f, a in want.arrays().items():
+        assert np.array_equal(fr.point_index.arrays()[f], a), f
+    assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
+    q = xyz[[205, 301, 40]]
+    assert np.array_equal(fr.point_index.lookup(q).index, want.lookup(q).index)
