@@ -21,6 +21,7 @@ from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud
 from grader.recordings.pointindex import FIELDS, PointIndex
 from grader.recordings.truth import Truth
+from grader.recordings.truthfix import fix_path_for
 
 FORMAT = "parsed-cache/2"
 META = "meta.json"
@@ -36,6 +37,9 @@ def _key(path: Path, topic: str, truth_path: Path | None) -> str:
     h.update(FORMAT.encode())
     if truth_path is not None:
         h.update(Path(truth_path).read_bytes())
+        fix = fix_path_for(Path(truth_path))  # a changed fix changes the truth and the labels
+        if fix.is_file():
+            h.update(b"truth-fix\0" + fix.read_bytes())
     # Labels and the point index depend on their code: a change must not reuse stale ones.
     for module in ("labels.py", "pointindex.py"):
         h.update(Path(__file__).with_name(module).read_bytes())
