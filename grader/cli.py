@@ -36,6 +36,8 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--commit", default=None, help="grade this commit of a git checkout")
         p.add_argument("--quick", action="store_true",
                        help="grade on the bundled 320x180 recordings (default: 1280x720)")
+        p.add_argument("--engine", choices=("standin", "rclpy"), default=None,
+                       help="ROS engine: the stand-in (default) or real rclpy (needs the ros extra)")
         # Used by ``grader batch`` for each child run; not part of the documented interface.
         p.add_argument("--frame-cache", default=None, help=argparse.SUPPRESS)
         p.add_argument("--label", default=None, help=argparse.SUPPRESS)

@@ -80,13 +80,17 @@ def recording_paths(opts: GradeOptions, progress: Progress | None = None,
 
 def load_recording(
     name: str, path: Path, truth_path: Path | None, topic: str, frame_root: Path,
-    progress=None,
+    progress=None, seconds: dict[str, float] | None = None,
 ) -> GradedRecording:
-    """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs."""
+    """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs.
+
+    ``seconds["labels"]`` (when given) accumulates the time spent on labels and point indexes.
+    """
     from grader.recordings.cloud import decode_cloud
     from grader.recordings.framecache import cached_frames
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
+    from grader.recordings.pointindex import PointIndex
     from grader.recordings.reader import read_clouds
     from grader.recordings.truthfix import load_fixed_truth
 
@@ -101,9 +105,13 @@ def load_recording(
         cloud = decode_cloud(msg)
         tf = by_stamp.get(msg.stamp_ns)
         plane_idx = cyl_idx = None
+        t0 = time.monotonic()
         if tf is not None:
             plane_idx, cyl_idx = label_points(cloud.xyz, tf)
-        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
+        index = PointIndex.build(cloud.xyz)
+        if seconds is not None:
+            seconds["labels"] = round(seconds.get("labels", 0.0) + time.monotonic() - t0, 4)
+        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx, index))
         if progress is not None:  # (task, done, total): frames decoded so far
             progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
     rec = RecordingTruth(name, str(path), frames)
@@ -141,6 +149,9 @@ class Pipeline:
         self.notes: list[str] = []
         self.checks: list[CheckResult] = []
         self.sampling: SamplePlan | None = None
+        # The ROS engine both the student and the reference run on (timing compares like with like).
+        self.engine = getattr(opts, "engine", None) or getattr(self.rubric, "engine", "standin")
+        self.ros_distro = str(getattr(self.rubric, "ros", "humble"))
 
     # -- steps -------------------------------------------------------------------------------
 
@@ -205,7 +216,8 @@ class Pipeline:
         for name, path, truth_path in recording_paths(self.opts, self.progress):
             self.progress.step("decode", name)
             self.recordings[name] = load_recording(name, path, truth_path, self.rubric.topic, root,
-                                                   progress=self.progress.frame)
+                                                   progress=self.progress.frame,
+                                                   seconds=self.seconds)
         self._timed("decode", t0)
 
     def timing_frames(self) -> Path | None:
@@ -304,7 +316,8 @@ class Pipeline:
             limits=limits,
             banned_modules=list(banned_modules(self.rubric.scan_rules)),
             forbidden_paths=self._forbidden(),
-            ros=self.rubric.ros,
+            engine=self.engine,
+            ros_distro=self.ros_distro,
         )
 
     def run_student(self, timing_dir: Path | None) -> None:
@@ -384,7 +397,8 @@ class Pipeline:
             limits=self._limits(),
             banned_modules=[],
             forbidden_paths=self._forbidden(),
-            ros=self.rubric.ros,
+            engine=self.engine,
+            ros_distro=self.ros_distro,
         )
         self.progress.step("reference", "timing the reference on the same frames")
         self.reference_evidence = run_job(job)
@@ -427,7 +441,9 @@ class Pipeline:
             if fn is None:
                 raise KeyError(f"rubric check {spec.id!r} has no implementation")
             self.progress.step("check", spec.name)
+            t1 = time.monotonic()
             res = fn(ctx, dict(spec.params))
+            self._timed(f"check:{spec.id}", t1)
             res.id, res.category, res.max_score = spec.id, spec.category, spec.points
             res.name = spec.name
             res.score = float(min(max(res.score, 0.0), spec.points))
@@ -538,7 +554,7 @@ class Pipeline:
         return "\n".join(lines)
 
     def extra_meta(self) -> dict[str, Any]:
-        meta: dict[str, Any] = {"seconds": self.seconds}
+        meta: dict[str, Any] = {"seconds": self.seconds, "engine": self.engine_meta()}
         if self.workspace is not None:
             meta["intake"] = {
                 "source_kind": self.workspace.source_kind,
@@ -586,6 +602,16 @@ class Pipeline:
         if picks is not None:
             out["frames_run"] = list(picks)
         return out
+
+    def engine_meta(self) -> dict[str, Any]:
+        """Which ROS engine ran the node (results.json ``extra_data.engine``)."""
+        from grader.sandbox.engines import rclpy_version
+
+        doc: dict[str, Any] = {"name": self.engine, "ros": self.ros_distro}
+        if self.engine == "rclpy":
+            doc.update(distro="jazzy", rclpy=rclpy_version(),
+                       check_fields=self.ros_distro == "humble")
+        return doc
 
     def report_context(self) -> dict[str, Any]:
         """What the HTML report needs beyond results.json (never written to disk as such)."""

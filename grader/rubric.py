@@ -69,6 +69,7 @@ class Rubric:
     timing: dict[str, Any]
     categories: list[Category]
     deductions: list[Deduction]
+    engine: str = "standin"  # the ROS engine the node runs on: standin or rclpy (real, Jazzy)
     ros: str = "humble"  # the ROS 2 distro the stand-in models (ROS_DISTRO in the worker)
 
     def checks(self, public_only: bool = False) -> list[CheckSpec]:
@@ -163,6 +164,9 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
         for d in doc.get("deductions") or []
     ]
     questions = doc.get("questions")
+    engine = str(doc.get("engine", "standin"))
+    if engine not in ("standin", "rclpy"):
+        raise RubricError(f"{path}: engine must be standin or rclpy, not {engine!r}")
     return Rubric(
         id=str(_need(doc, "id", path)),
         title=str(doc.get("title", doc["id"])),
@@ -177,6 +181,7 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
         timing=dict(doc.get("timing") or {}),
         categories=categories,
         deductions=deductions,
+        engine=engine,
         ros=_ros_distro(doc, path),
     )
 

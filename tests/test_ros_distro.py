@@ -33,7 +33,7 @@ def test_rubric_ros_defaults_to_humble_and_reads_jazzy(tmp_path: Path) -> None:
 
 
 def _run(tmp: Path, ros: str):
-    ev = run_job(make_job(tmp, "bytes_publisher_node", frames=2, ros=ros))
+    ev = run_job(make_job(tmp, "bytes_publisher_node", frames=2, ros_distro=ros))
     frames = ev.recordings["rec"].frames
     assert len(frames) == 2 and all(f.ok for f in frames), [f.error for f in frames]
     return frames

@@ -22,7 +22,8 @@ MAX_MARKERS_PER_FRAME = 2000
 MAX_PUBLISHES_PER_FRAME = 500
 # Guard events that describe the sandbox's own setup, not the student's code (each attempt
 # sends them again; the results keep them in extra_data.isolation).
-SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes", "view"})
+SETUP_NOTES = frozenset({"network", "mounts", "privileges", "limits", "processes", "view",
+                         "engine"})
 
 
 @dataclass
@@ -69,8 +70,10 @@ class SandboxJob:
     banned_modules: list[str] = field(default_factory=list)
     forbidden_paths: list[Path] = field(default_factory=list)
     drop_privileges: bool = True
-    ros: str = "humble"  # the distro the stand-in models (the worker's ROS_DISTRO)
-    # More read-only paths inside the worker's allowlist root (an engine's own libraries).
+    engine: str = "standin"  # the ROS engine: the stand-in or real rclpy (grader.sandbox.engines)
+    ros_distro: str = "humble"  # the rubric's distribution: Humble checks every field setter
+    # More read-only paths inside the worker's allowlist root (an engine's own libraries, its
+    # ament index; runner adds them from grader.sandbox.engines).
     read_only_binds: list[Path] = field(default_factory=list)
     # "allowlist": a fresh root holding only what the worker needs (root only); "blocklist":
     # the host's tree with the forbidden paths hidden (weaker; the only choice without root).
@@ -184,6 +187,8 @@ def job_to_json(job: SandboxJob, probes_encoded: list[dict[str, Any]], scratch: 
             "output_mb": int(job.limits.output_mb),
         },
         "banned_modules": list(job.banned_modules),
+        "engine": job.engine,
+        "ros_distro": job.ros_distro,
         "forbidden_paths": [str(p) for p in job.forbidden_paths],
         "drop_privileges": bool(job.drop_privileges),
         "read_only_binds": [str(p) for p in job.read_only_binds],
