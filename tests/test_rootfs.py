@@ -86,8 +86,10 @@ def test_blocklist_is_weaker(tmp_path):
 
 
 def test_plan_binds_no_checkout_and_no_grader_data(tmp_path, monkeypatch):
-    # The worker's own sys.path (pytest adds tests/ to this process's).
-    monkeypatch.setattr(sys, "path", [p for p in sys.path if not p.startswith(str(REPO / "tests"))])
+    # The worker's own sys.path (this process's has tests/ and, from test modules that load the
+    # variants' generator, fixtures/submissions/variants).
+    added = (str(REPO / "tests"), str(REPO / "fixtures"))
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if not p.startswith(added)])
     (tmp_path / "ws").mkdir()
     plan = rootfs.make_plan(workspace=tmp_path / "ws", writable=[], readable=[], tmp_mb=64)
     seen = set(plan.binds)
