@@ -20,8 +20,8 @@ from grader.sampling import BUDGET_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import SETUP_NOTES, frame_files
 
 if TYPE_CHECKING:
+    from grader.options import GradeOptions
     from grader.progress import Progress
-    from grader.run import GradeOptions
     from grader.sampling import SamplePlan
 
 SOURCE_CAP = 400_000  # characters of student source kept for the report

@@ -40,6 +40,8 @@ def test_reference_scores_full_marks_plus_bonus(setup):
     assert doc["extra_data"]["deductions"] == []
 
 
+# Two whole grades of one submission (about 80 s): slow, run in CI with -m slow.
+@pytest.mark.slow
 def test_same_submission_twice_same_result(setup):
     tmp, rubric, bagdir = setup
     docs = []

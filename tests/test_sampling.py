@@ -52,6 +52,8 @@ def _sleepy(dest: Path) -> Path:
     return dest
 
 
+# A whole grade whose node sleeps through its budget (about 45 s): slow, run in CI.
+@pytest.mark.slow
 def test_a_slow_correct_node_is_sampled_and_loses_only_the_lag_point(tmp_path: Path) -> None:
     # A budget of 45 s: the two timing frames take a third at most, and what is left cannot
     # hold the 16 recorded frames at the node's measured speed (>= 3 s each): a sample runs.

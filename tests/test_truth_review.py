@@ -147,6 +147,8 @@ def test_a_changed_fix_is_not_served_stale_from_the_parsed_cache(tmp_path):
     assert all(int((f.cylinder_index >= 0).sum()) == 0 for f in third.truth.frames)
 
 
+# Two whole grades, with and without the fix (about 30 s): slow, run in CI.
+@pytest.mark.slow
 def test_grading_applies_the_fix_and_says_so(tmp_path):
     """The reference labels rgbd_bag_0's cylinder green; a fix saying it is blue costs it."""
     rubric = small_rubric(tmp_path)
