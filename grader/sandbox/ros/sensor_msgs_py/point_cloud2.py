@@ -9,10 +9,16 @@ from collections.abc import Iterable
 from typing import NamedTuple
 
 import numpy as np
-from _ros_msg import timed
 from numpy.lib.recfunctions import structured_to_unstructured, unstructured_to_structured
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
+
+try:
+    from _ros_msg import timed
+except ImportError:  # on real rclpy (engine rclpy) the stand-in's messages are not loaded
+    def timed(kind: str):  # noqa: ANN201 - the stand-in's decorator, here timing nothing
+        """No timing: real rclpy's messages and helpers are not the stand-in's to time."""
+        return lambda fn: fn
 
 _DATATYPES = {}
 _DATATYPES[PointField.INT8] = np.dtype(np.int8)
