@@ -95,3 +95,22 @@ def test_grader_run_with_rclpy_missing_exits_2(monkeypatch, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--engine rclpy needs ROS 2 Jazzy's rclpy" in err and engines.INSTALL_HINT in err
     assert not (tmp_path / "out" / "results.json").exists()
+
+
+@needs_rclpy
+def test_reference_grades_on_real_rclpy_inside_the_sandbox(tmp_path):
+    """One whole grade on real rclpy in the default suite: the stand-in's modules that real rclpy
+    loads beside its own (``sensor_msgs_py``) must import there (the fidelity suite is slow)."""
+    from graderun import bags, grader, results, small_rubric
+
+    out = tmp_path / "out"
+    p = grader("run", str(ROOT / "reference" / "cylinder_node.py"), "--engine", "rclpy",
+               "--rubric", str(small_rubric(tmp_path)),
+               "--bags", str(bags(tmp_path, ["rgbd_bag_2"])), "--out", str(out))
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = results(out)
+    assert doc["extra_data"]["engine"]["name"] == "rclpy", doc["extra_data"]["engine"]
+    assert "harness_error" not in doc
+    lost = {t["name"]: t["output"][:300] for t in doc["tests"]
+            if t["score"] < t["max_score"] and "lag" not in t.get("tags", [])}
+    assert not lost, lost
