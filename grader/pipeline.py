@@ -357,8 +357,8 @@ class Pipeline:
             # A smaller frame is assumed to cost what a timing frame did (much of a node's
             # work is per voxel, not per point): a --quick grade may then judge a sample where
             # every frame would have fitted, which never costs points; a bigger one scales.
-            scale = {t.name: max(1.0, _points(t.frames_dir) / max(1, _points(timing_dir)))
-                     for t in rec_tasks}
+            timing_points = max(1, _points(timing_dir))
+            scale = {t.name: max(1.0, _points(t.frames_dir) / timing_points) for t in rec_tasks}
             self.sampling = plan_sample(per_frame, counts, scale, BUDGET_SHARE * left)
             for t in rec_tasks:
                 t.frames = self.sampling.frames.get(t.name)
@@ -636,7 +636,7 @@ def _points(frames_dir: Path | None) -> int:
     """Points per frame of a frame-cache folder (its first header), 0 if unreadable."""
     if frames_dir is None:
         return 0
-    heads = sorted(Path(frames_dir).glob("[0-9]*.json"))[:1]
+    heads = frame_files(Path(frames_dir))[:1]
     try:
         head = json.loads(heads[0].read_text("utf-8"))
         return int(head["height"]) * int(head["width"])

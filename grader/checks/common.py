@@ -156,6 +156,22 @@ def held(table: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
+def in_sorted(table: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``np.isin(values, table)`` for a sorted unique ``table``, by one search.
+
+    Args:
+        table: Sorted unique values (e.g. from :func:`sorted_unique`).
+        values: Any values.
+
+    Returns:
+        Per entry of ``values``, whether ``table`` holds it.
+    """
+    values = np.asarray(values)
+    if len(table) == 0:
+        return np.zeros(values.shape, dtype=bool)
+    return table[np.minimum(np.searchsorted(table, values), len(table) - 1)] == values
+
+
 def cell_keys(cells: np.ndarray) -> np.ndarray:
     """Pack integer (N, 3) grid cells into one int64 each (21 bits per axis, offset)."""
     c = np.asarray(cells, dtype=np.int64) + (1 << 20)

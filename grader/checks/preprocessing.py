@@ -19,6 +19,7 @@ from grader.checks.common import (
     finite_rows,
     frame_index,
     in_box,
+    in_sorted,
     input_in_box,
     input_match,
     latest_cloud,
@@ -265,24 +266,17 @@ def _voxel_fit(
     memo = {} if memo is None else memo
     best = (np.inf, 0.0, "")
     for origin_name in ("0", "min", "half"):
-        occ_keys = memo.get((v, origin_name))
-        if occ_keys is None:
-            origin = {"0": np.zeros(3), "min": source.min(axis=0), "half": np.full(3, v / 2)}[
-                origin_name
-            ]
-            occ_keys = sorted_unique(cell_keys(np.floor((source - origin) / v)))
-            memo[(v, origin_name)] = occ_keys
-            memo[(v, origin_name, "origin")] = origin
-        origin = memo[(v, origin_name, "origin")]
+        if (v, origin_name) not in memo:
+            origin = (np.zeros(3) if origin_name == "0" else source.min(axis=0)
+                      if origin_name == "min" else np.full(3, v / 2))
+            memo[(v, origin_name)] = (
+                origin, sorted_unique(cell_keys(np.floor((source - origin) / v))))
+        origin, occ_keys = memo[(v, origin_name)]
         if len(occ_keys) == 0:
             continue
         err = abs(len(q) - len(occ_keys)) / len(occ_keys)
         q_keys = cell_keys(np.floor((q - origin) / v))
-        if len(q):
-            pos = np.minimum(np.searchsorted(occ_keys, q_keys), len(occ_keys) - 1)
-            inside = float((occ_keys[pos] == q_keys).mean())
-        else:
-            inside = 0.0
+        inside = float(in_sorted(occ_keys, q_keys).mean()) if len(q) else 0.0
         if (err, -inside) < (best[0], -best[1]):
             best = (err, inside, origin_name)
     return best

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from grader.checks.common import cell_keys, latest_cloud
+from grader.checks.common import cell_keys, in_sorted, latest_cloud, sorted_unique
 from grader.checks.matching import CYLINDER, active_markers, read_label
 from grader.checks.planes import plane_stage_topics
 from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
@@ -256,11 +256,8 @@ def _occupied(stage_xyz: np.ndarray, xyz: np.ndarray, box: tuple[np.ndarray, np.
 
 
 def _occupied_sparse(stage_xyz: np.ndarray, xyz: np.ndarray, inv: np.float32) -> np.ndarray:
-    kept = np.unique(cell_keys(np.floor(_finite(stage_xyz) * inv)))
-    if not len(kept):
-        return np.zeros(len(xyz), bool)
-    keys = cell_keys(np.floor(xyz * inv))
-    return kept[np.minimum(np.searchsorted(kept, keys), len(kept) - 1)] == keys
+    kept = sorted_unique(cell_keys(np.floor(_finite(stage_xyz) * inv)))
+    return in_sorted(kept, cell_keys(np.floor(xyz * inv)))
 
 
 def _finite(xyz: np.ndarray) -> np.ndarray:
