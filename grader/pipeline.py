@@ -87,11 +87,10 @@ def load_recording(
     ``seconds["labels"]`` (when given) accumulates the time spent on labels and point indexes.
     """
     from grader.recordings.cloud import decode_cloud
-    from grader.recordings.framecache import cached_frames
+    from grader.recordings.framecache import cached_frames, iter_frame_inputs
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
     from grader.recordings.pointindex import PointIndex
-    from grader.recordings.reader import read_clouds
     from grader.recordings.truthfix import load_fixed_truth
 
     truth, fix = load_fixed_truth(truth_path) if truth_path else (None, None)
@@ -101,7 +100,9 @@ def load_recording(
         return GradedRecording(cached, frames_dir, fix)
     by_stamp = truth.by_stamp() if truth else {}
     frames = []
-    for msg in read_clouds(path, topic):
+    # The frame cache holds the recording's messages decompressed: decode those (mapped from
+    # the page cache it was just written through), not the recording a second time.
+    for msg in iter_frame_inputs(frames_dir):
         cloud = decode_cloud(msg)
         tf = by_stamp.get(msg.stamp_ns)
         plane_idx = cyl_idx = None

@@ -17,6 +17,7 @@ from grader.recordings.framecache import (
     cache_key,
     cached_frames,
     fingerprint,
+    iter_frame_inputs,
     read_frame_input,
     write_frame_inputs,
 )
@@ -184,3 +185,21 @@ def test_concurrent_writers_agree(tmp_path: Path):
     folder = Path(outs[0])
     assert [p.name for p in root.iterdir()] == [folder.name]  # losers cleaned up
     assert len(json.loads((folder / "index.json").read_text())["frames"]) == 4
+
+
+def test_iter_frame_inputs_yields_the_recordings_messages(tmp_path: Path):
+    bag = write_mcap(tmp_path / "bag.mcap", clouds(4, seed=3))
+    dest = cached_frames(bag, tmp_path / "cache")
+    got = list(iter_frame_inputs(dest))
+    want = list(read_clouds(bag))
+    assert [m.index for m in got] == [m.index for m in want] == [0, 1, 2, 3]
+    for g, w in zip(got, want):
+        assert (g.stamp_ns, g.frame_id, g.height, g.width, g.fields, g.point_step) == (
+            w.stamp_ns, w.frame_id, w.height, w.width, w.fields, w.point_step)
+        assert type(g.data) is np.ndarray and not g.data.flags.writeable
+        assert np.array_equal(g.data, w.data)
+        a, b = decode_cloud(g), decode_cloud(w)
+        assert np.array_equal(a.xyz, b.xyz, equal_nan=True) and np.array_equal(a.rgb, b.rgb)
+    (dest / "index.json").unlink()
+    with pytest.raises(RecordingError, match="not a complete frame cache"):
+        next(iter_frame_inputs(dest))

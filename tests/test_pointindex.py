@@ -193,3 +193,44 @@ def test_parsed_cache_keeps_the_point_index(tmp_path: Path):
     assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
     q = xyz[[205, 301, 40]]
     assert np.array_equal(fr.point_index.lookup(q).index, want.lookup(q).index)
+
+
+def _build_before(xyz: np.ndarray) -> dict[str, np.ndarray]:
+    """PointIndex.build as it was (one argsort of the keys): the arrays to keep."""
+    xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
+    rows = np.flatnonzero(np.isfinite(xyz).all(axis=1)).astype(np.int32)
+    k = row_keys(xyz[rows])
+    order = np.argsort(k, kind="stable")  # stable: duplicates' first row is the earliest
+    ks = k[order]
+    new = np.ones(len(ks), dtype=bool)
+    new[1:] = ks[1:] != ks[:-1]
+    group = np.empty(len(k), dtype=np.int32)
+    group[order] = np.cumsum(new) - 1
+    return {"keys": ks[new], "first": rows[order[new]], "group": group, "rows": rows}
+
+
+def test_build_agrees_with_one_argsort():
+    rng = np.random.default_rng(21)
+    clouds = [_tricky_cloud(rng), np.zeros((0, 3), np.float32), np.full((5, 3), np.nan),
+              np.ones((7, 3), np.float32)]
+    big = rng.normal(0, 2, (300_000, 3)).astype(np.float32)
+    big[rng.random(len(big)) < 0.1] = np.nan
+    big[1000:1500] = big[50_000:50_500]
+    clouds.append(big)
+    for xyz in clouds:
+        got = PointIndex.build(xyz).arrays()
+        for f, want in _build_before(xyz).items():
+            assert got[f].dtype == want.dtype, f
+            assert np.array_equal(got[f], want), f
+
+
+def test_key_order_puts_tied_high_bits_in_key_order():
+    from grader.recordings.pointindex import _key_order
+
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 17, 5000):
+        # Few distinct high parts: nearly every key ties another in the high bits.
+        high = rng.integers(0, 4, n).astype(np.uint64) << np.uint64(40)
+        k = high | rng.integers(0, 2**40, n).astype(np.uint64)
+        k[: n // 3] = k[n // 3 : 2 * (n // 3)]  # and exact duplicates
+        assert np.array_equal(_key_order(k), np.argsort(k, kind="stable")), n

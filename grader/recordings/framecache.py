@@ -8,12 +8,16 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from grader.recordings import RecordingError
 from grader.recordings.model import DEFAULT_TOPIC, CloudMessage, Field
 from grader.recordings.reader import read_clouds
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
 
 FORMAT = "frame-cache/1"
 INDEX = "index.json"
@@ -172,12 +176,14 @@ def _install(tmp: Path, dest: Path, fp: dict) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def read_frame_input(cache_dir: Path | str, i: int) -> CloudMessage:
+def read_frame_input(cache_dir: Path | str, i: int, mmap: bool = False) -> CloudMessage:
     """Load frame ``i`` of a cache folder.
 
     Args:
         cache_dir: The cache folder.
         i: The frame's index.
+        mmap: Map the data read-only instead of reading it (the parent decodes each frame
+            once, straight from the page cache the frame was just written to).
 
     Returns:
         The message (``data`` is a 1-D uint8 array).
@@ -189,7 +195,10 @@ def read_frame_input(cache_dir: Path | str, i: int) -> CloudMessage:
     stem = f"{i:04d}"
     try:
         doc = json.loads((cache_dir / f"{stem}.json").read_text("utf-8"))
-        data = np.load(cache_dir / f"{stem}.npy", allow_pickle=False)
+        data = np.load(cache_dir / f"{stem}.npy", mmap_mode="r" if mmap else None,
+                       allow_pickle=False)
+        if mmap:
+            data = data.view(np.ndarray)  # a plain read-only array over the mapping
         fields = [
             Field(str(f["name"]), int(f["offset"]), int(f["datatype"]), int(f["count"]))
             for f in doc["fields"]
@@ -212,6 +221,27 @@ def read_frame_input(cache_dir: Path | str, i: int) -> CloudMessage:
     if data.dtype != np.uint8 or data.ndim != 1:
         raise RecordingError(f"{cache_dir}: frame {stem} data is not a 1-D uint8 array")
     return msg
+
+
+def iter_frame_inputs(cache_dir: Path | str) -> Iterator[CloudMessage]:
+    """Yield the frames of a complete cache folder in order, each memory-mapped read-only.
+
+    Decoding from here instead of the recording skips a second decompression of every chunk.
+
+    Args:
+        cache_dir: A folder :func:`cached_frames` returned.
+
+    Yields:
+        Messages, as :func:`read_frame_input` with ``mmap=True`` loads them.
+
+    Raises:
+        RecordingError: The cache is incomplete or a frame is malformed.
+    """
+    doc = _load_index(Path(cache_dir))
+    if doc is None:
+        raise RecordingError(f"{cache_dir}: not a complete frame cache")
+    for entry in doc["frames"]:
+        yield read_frame_input(cache_dir, int(entry["index"]), mmap=True)
 
 
 def cached_frames(

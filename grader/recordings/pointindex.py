@@ -46,13 +46,49 @@ def row_keys(xyz: np.ndarray) -> np.ndarray:
     Returns:
         (N,) uint64 keys.
     """
-    a = _bits(xyz).astype(np.uint64)
+    a = _bits(xyz)
+    return _mix(a[:, 0], a[:, 1], a[:, 2])
+
+
+def _mix(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """:func:`row_keys` of the rows whose float32 bit patterns are the columns x, y, z."""
+    x, y, z = (np.asarray(c, dtype=np.uint32).astype(np.uint64) for c in (x, y, z))
     with np.errstate(over="ignore"):
-        k = a[:, 0] * np.uint64(0x9E3779B97F4A7C15)
-        k ^= (a[:, 1] + np.uint64(0x632BE59BD9B4E019)) * np.uint64(0xBF58476D1CE4E5B9)
-        k ^= (a[:, 2] + np.uint64(0x85EBCA77C2B2AE63)) * np.uint64(0x94D049BB133111EB)
+        k = x * np.uint64(0x9E3779B97F4A7C15)
+        y += np.uint64(0x632BE59BD9B4E019)
+        y *= np.uint64(0xBF58476D1CE4E5B9)
+        k ^= y
+        z += np.uint64(0x85EBCA77C2B2AE63)
+        z *= np.uint64(0x94D049BB133111EB)
+        k ^= z
         k ^= k >> np.uint64(31)
     return k
+
+
+def _key_order(k: np.ndarray) -> np.ndarray:
+    """The permutation sorting ``k`` (uint64), equal keys in position order.
+
+    ``np.argsort`` of 900k uint64 is several times slower than ``np.sort``: the position goes
+    into the low bits of a copy of each key, the copies are sorted, and the rare runs whose
+    high bits tie are put in full-key order afterwards.
+    """
+    n = len(k)
+    nbits = max(1, (n - 1).bit_length())
+    if n < 2 or nbits > 40:
+        return np.argsort(k, kind="stable")
+    low = np.uint64((1 << nbits) - 1)
+    packed = k & ~low
+    packed |= np.arange(n, dtype=np.uint64)
+    packed.sort()
+    order = (packed & low).astype(np.intp)
+    high = packed >> np.uint64(nbits)
+    tie = np.flatnonzero(high[1:] == high[:-1])
+    if len(tie):
+        at = np.union1d(tie, tie + 1)  # the positions of every tied run, ascending
+        sub = order[at]
+        # Runs stay where they are (sorted by high bits); within one, by key, then position.
+        order[at] = sub[np.lexsort((sub, k[sub], high[at]))]
+    return order
 
 
 def _bits(xyz: np.ndarray) -> np.ndarray:
@@ -81,17 +117,20 @@ class PointIndex:
     @classmethod
     def build(cls, xyz: np.ndarray) -> PointIndex:
         """Index the finite rows of ``xyz`` ((N, 3) float32, NaN rows allowed)."""
-        xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
+        xyz = np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3)
         rows = np.flatnonzero(finite_rows(xyz)).astype(np.int32)
-        k = row_keys(xyz[rows])
-        order = np.argsort(k)
+        # Keys of every row, then of the finite ones: mixing contiguous columns and one
+        # ascending gather beats gathering three columns first.
+        bits = xyz.view(np.uint32)
+        k = _mix(bits[:, 0], bits[:, 1], bits[:, 2])[rows]
+        order = _key_order(k)
         ks = k[order]
         new = np.ones(len(ks), dtype=bool)
         new[1:] = ks[1:] != ks[:-1]
         keys = ks[new]
         group = np.empty(len(k), dtype=np.int32)
-        group[order] = np.cumsum(new) - 1
-        # One representative row per key: duplicates have the same bits, so any one will do.
+        group[order] = np.cumsum(new, dtype=np.int32) - 1
+        # One representative row per key: the first in cloud order (ties sort by position).
         first = rows[order[new]]
         return cls(keys, first, group, rows, xyz)
 
