@@ -85,35 +85,39 @@ def _cylinders(
     cylinder_index: np.ndarray,
 ) -> np.ndarray:
     """Label cylinder points into ``cylinder_index``; return the labelled cloud indices."""
-    # |z - cz| - 2 k z² <= s  <=>  z - 2 k z² <= cz + s  and  z + 2 k z² >= cz - s: two
-    # columns made once serve every cylinder's depth screen with two comparisons.
-    zlo = z32 - kzz
-    zlo -= kzz
-    zhi = z32 + kzz
-    zhi += kzz
-    sets = []  # per cylinder: (k, cloud indices inside it)
+    # A point on a cylinder (|along| <= h/2 + tol, radial <= r + tol) is, per coordinate,
+    # within (h/2 + tol)·|a_i| + (r + tol)·sqrt(1 - a_i²) = A_i + B_i·tol of the centre, with
+    # tol = cylinder_tol + k z²: a box much tighter than the reach sphere's (which the float64
+    # test implies). Screen on it in float32, first by depth over the whole cloud.
+    cyls = []
     for k, cyl in enumerate(frame.cylinders):
         axis = np.asarray(cyl.axis, dtype=np.float64)
         norm = np.linalg.norm(axis)
-        if norm == 0:
-            continue
-        axis = axis / norm
-        center = np.asarray(cyl.center, dtype=np.float64)
-        # Only points within reach can be on it: |p - c| <= hypot(h/2 + tol, r + tol), which
-        # is at most h/2 + r + 2 tol, and |x - cx| <= |p - c| per axis (the 1e-6 keeps that
-        # true through rounding): the box screen drops only points the test would drop.
-        reach = cyl.height / 2 + cyl.radius + 1e-6
-        slack = reach + 2 * cylinder_tol
+        if norm != 0:
+            axis = axis / norm
+            side = np.sqrt(np.maximum(0.0, 1.0 - axis * axis))
+            cyls.append((k, cyl, axis, np.asarray(cyl.center, dtype=np.float64),
+                         cyl.height / 2 * np.abs(axis) + cyl.radius * side, np.abs(axis) + side))
+    if not cyls:
+        return np.zeros(0, dtype=np.intp)
+    # |z - cz| - B k z² <= S  <=>  z - B k z² <= cz + S  and  z + B k z² >= cz - S: with the
+    # largest B of the frame (a looser screen for the others), two columns serve them all.
+    bz = np.float32(max(c[5][2] for c in cyls))
+    zlo = z32 - bz * kzz
+    zhi = z32 + bz * kzz
+    sets = []  # per cylinder: (k, cloud indices inside it, centre, axis)
+    for k, cyl, axis, center, aa, bb in cyls:
         margin = 8 * eps * (big + float(np.abs(center).max()) + 2 * noise_per_z2 * big * big
-                            + slack + 1)
-        s = slack + margin
+                            + cyl.height + cyl.radius + 2 * cylinder_tol + 1)
+        s = aa + bb * cylinder_tol + margin
         cz = float(center[2])
-        cand = np.flatnonzero((zlo <= np.float32(cz + s)) & (zhi >= np.float32(cz - s)))
+        sz = float(aa[2] + float(bz) * cylinder_tol + margin)
+        cand = np.flatnonzero((zlo <= np.float32(cz + sz)) & (zhi >= np.float32(cz - sz)))
         for ax, col in ((0, x32), (1, y32)):
             if len(cand) == 0:
                 break
-            d = np.abs(col[cand] - np.float32(center[ax])) - 2 * kzz[cand]
-            cand = cand[d <= s]
+            d = np.abs(col[cand] - np.float32(center[ax])) - np.float32(bb[ax]) * kzz[cand]
+            cand = cand[d <= s[ax]]
         if len(cand) == 0:
             continue
         inside = _cylinder_inside(p, cand, cyl, center, axis, cylinder_tol, noise_per_z2)
@@ -221,17 +225,17 @@ def _planes(
     tmp = np.empty(n, dtype=np.float32)
     for _k, nv, dn in planes:
         margin = 8 * eps * (3 * big + abs(dn) + noise_per_z2 * big * big + plane_tol + 1)
-        # Screen r = |n·p + d| - k z² against plane_tol, in float32.
+        # Screen r = |n·p + d| - k z² against plane_tol, in float32, into reused buffers.
         np.multiply(cols[0], np.float32(nv[0]), out=f)
         np.multiply(cols[1], np.float32(nv[1]), out=tmp)
-        f += tmp
+        np.add(f, tmp, out=f)
         np.multiply(cols[2], np.float32(nv[2]), out=tmp)
-        f += tmp
-        f += np.float32(dn)
+        np.add(f, tmp, out=f)
+        np.add(f, np.float32(dn), out=f)
         np.abs(f, out=f)
-        f -= kzz
+        np.subtract(f, kzz, out=f)
         inn = f <= plane_tol - margin
-        unsure = np.flatnonzero((f <= plane_tol + margin) & ~inn)
+        unsure = np.flatnonzero((f <= plane_tol + margin) ^ inn)
         if len(unsure):
             rows, q = _exact(p, unsure)
             dist = np.abs(q @ nv + dn)
@@ -243,20 +247,23 @@ def _planes(
     # point along its ray, so the plane it came from is the one nearest along the ray: a wall
     # point just above the floor is far from the floor along its (nearly level) ray.
     count = np.zeros(n, dtype=np.uint8)
-    for inn in members:
-        count += inn
+    label = np.full(n, -1, dtype=np.int16)
     for (k, _nv, _dn), inn in zip(planes, members):
-        plane_index[inn] = k  # right for the points on one plane; the rest are chosen below
+        count += inn
+        # Arithmetic, not a boolean-mask store (several times slower on a mixed mask): right
+        # for the points on one plane; the rest are chosen below.
+        label += inn.view(np.int8) * np.int16(k + 1)
+    plane_index[:] = label
     multi = np.flatnonzero(count > 1)
     if len(multi):
         rows, q = _exact(p, multi)
         rng = np.linalg.norm(q, axis=1)
         unit = q / np.maximum(rng, 1e-9)[:, None]
-        ray = np.full((len(planes), len(rows)), np.inf)
+        ray = np.empty((len(planes), len(rows)))
         for j, ((_k, nv, dn), inn) in enumerate(zip(planes, members)):
-            on = inn[rows]
-            dist = np.abs(q[on] @ nv + dn)
-            ray[j, on] = dist / np.maximum(np.abs(unit[on] @ nv), 1e-3)
+            # Row by row the same values as on the plane's points alone (no gathers).
+            ray[j] = np.abs(q @ nv + dn) / np.maximum(np.abs(unit @ nv), 1e-3)
+            ray[j, ~inn[rows]] = np.inf
         # The nearest along the ray wins; on a tie the earlier plane (np.argmin's first).
         plane_index[rows] = np.array([k for k, _nv, _dn in planes], dtype=np.int16)[
             np.argmin(ray, axis=0)]
