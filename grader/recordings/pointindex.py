@@ -52,16 +52,18 @@ def row_keys(xyz: np.ndarray) -> np.ndarray:
 
 def _mix(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
     """:func:`row_keys` of the rows whose float32 bit patterns are the columns x, y, z."""
-    x, y, z = (np.asarray(c, dtype=np.uint32).astype(np.uint64) for c in (x, y, z))
+    u = np.uint64
+    # The ufuncs widen the uint32 columns as they go: no widened copies of the inputs.
     with np.errstate(over="ignore"):
-        k = x * np.uint64(0x9E3779B97F4A7C15)
-        y += np.uint64(0x632BE59BD9B4E019)
-        y *= np.uint64(0xBF58476D1CE4E5B9)
-        k ^= y
-        z += np.uint64(0x85EBCA77C2B2AE63)
-        z *= np.uint64(0x94D049BB133111EB)
-        k ^= z
-        k ^= k >> np.uint64(31)
+        k = np.multiply(np.asarray(x, np.uint32), u(0x9E3779B97F4A7C15), dtype=u)
+        t = np.add(np.asarray(y, np.uint32), u(0x632BE59BD9B4E019), dtype=u)
+        t *= u(0xBF58476D1CE4E5B9)
+        k ^= t
+        np.add(np.asarray(z, np.uint32), u(0x85EBCA77C2B2AE63), dtype=u, out=t)
+        t *= u(0x94D049BB133111EB)
+        k ^= t
+        np.right_shift(k, u(31), out=t)
+        k ^= t
     return k
 
 
