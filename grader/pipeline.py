@@ -137,6 +137,7 @@ class Pipeline:
         self.rubric = opts.rubric
         self.evidence: RunEvidence | None = None
         self.reference_evidence: RunEvidence | None = None
+        self.reference_skipped: str | None = None  # why the reference was not timed
         self.workspace = None
         self.located = None
         self.scan_report: dict[str, Any] = {}
@@ -370,6 +371,26 @@ class Pipeline:
         self.evidence = _merge_timing(ev, timing_ev, self.timing_name)
         self._timed("student", t0)
 
+    def reference_needed(self) -> bool:
+        """Whether the lag check needs the reference's times to judge this node.
+
+        The reference only ever scales the node's times down (a slow machine), which can only
+        raise the lag score: a node with the full point on its raw times keeps it however fast
+        the reference is, so the reference is not timed for it (a second or more a grade).
+        """
+        spec = next((c for c in self.rubric.checks(self.opts.public_only) if c.id == "lag"), None)
+        if spec is None:
+            self.reference_skipped = "the rubric has no lag check"
+            return False
+        fn = REGISTRY.get("lag")
+        if fn is None or self.evidence is None:
+            return True
+        raw = fn(self._context(None), dict(spec.params))
+        if raw.score < spec.points:
+            return True
+        self.reference_skipped = "full point on raw times"
+        return False
+
     def run_reference(self, timing_dir: Path | None) -> None:
         from grader.sandbox.runner import SandboxJob, run_job
 
@@ -424,17 +445,7 @@ class Pipeline:
         ref_timing = None
         if self.reference_evidence is not None and self.timing_name:
             ref_timing = self.reference_evidence.recordings.get(self.timing_name)
-        ctx = CheckContext(
-            run=self.evidence or RunEvidence(),
-            truths=self.graded_truths(),
-            scan=self.scan_report,
-            reference_timing=ref_timing,
-            timing_recording=self.timing_name,
-            timing_stamps=self.timing_stamps,
-            public_only=self.opts.public_only,
-            seed=self.rubric.seed,
-            timing_params={**self.rubric.timing, "ros": self.rubric.ros},
-        )
+        ctx = self._context(ref_timing)
         results = []
         for spec in self.rubric.checks(self.opts.public_only):
             fn = REGISTRY.get(spec.id)
@@ -453,6 +464,20 @@ class Pipeline:
                 on_check(res)
         self._timed("checks", t0)
         return results
+
+    def _context(self, ref_timing: Any) -> CheckContext:
+        return CheckContext(
+            run=self.evidence or RunEvidence(),
+            truths=self.graded_truths(),
+            scan=self.scan_report,
+            reference_timing=ref_timing,
+            timing_recording=self.timing_name,
+            timing_stamps=self.timing_stamps,
+            public_only=self.opts.public_only,
+            seed=self.rubric.seed,
+            timing_params={**self.rubric.timing, "ros": self.rubric.ros,
+                           "reference_skipped": self.reference_skipped},
+        )
 
     def deductions(self) -> list[DeductionResult]:
         ded = self.rubric.deduction("banned_libraries")
@@ -525,7 +550,8 @@ class Pipeline:
         self.load_recordings()
         timing_dir = self.timing_frames()
         self.run_student(timing_dir)
-        self.run_reference(timing_dir)
+        if self.reference_needed():
+            self.run_reference(timing_dir)
         checks = self.run_checks()
         deductions = self.deductions()
         self.checks = checks

@@ -90,14 +90,19 @@ LAG_SLOW = "bug_struct_decode"
 LAG_FACTOR = 2.5
 
 
-def _lag(doc: dict[str, Any]) -> tuple[float, float, float]:
-    """(score, student median, reference median) of the lag check in a results.json."""
+def _lag(doc: dict[str, Any]) -> tuple[float, float, float | None]:
+    """(score, student median, reference median) of the lag check in a results.json.
+
+    The reference median is None when the reference was not timed (the node earned the full
+    point on its raw times).
+    """
     import statistics
 
     test = next(t for t in doc["tests"] if "lag" in t["tags"])
     d = test["extra_data"]["details"]
+    ref = d.get("reference_durations")
     return (float(test["score"]), statistics.median(d["durations"]),
-            statistics.median(d["reference_durations"]))
+            statistics.median(ref) if ref else None)
 
 
 @needs_rclpy
@@ -126,7 +131,9 @@ def test_lag_point_agrees(tmp_path):
     assert got[LAG_SLOW, "standin"][0] <= 0.5 and got[LAG_SLOW, "rclpy"][0] <= 0.5
     # The reference's own time (decoding, Humble's per-byte check of every published cloud) is
     # alike on both engines, and so is how much slower than it the slow node is.
-    ref = [got["reference", e][2] for e in fidelity.ENGINES]
+    # (Graded as a submission the reference earns the full point untimed: its own median is
+    # its reference time.)
+    ref = [got["reference", e][1] for e in fidelity.ENGINES]
     assert max(ref) / min(ref) < LAG_FACTOR, ref
     rel = [got[LAG_SLOW, e][1] / got[LAG_SLOW, e][2] for e in fidelity.ENGINES]
     assert max(rel) / min(rel) < LAG_FACTOR, rel

@@ -15,7 +15,7 @@ import yaml
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
 from grader.checkoff.hueband import contains, describe
-from grader.checks.common import finite_rows, in_box
+from grader.checks.common import input_box
 
 QUOTE = 72  # characters of a code line quoted in a question
 PIPELINE_ROLES = ("box", "voxel", "normals", "plane", "cluster", "cylinder", "hsv", "classify")
@@ -363,15 +363,16 @@ def cylinder_colors(truths: dict[str, Any], limit: int = 8) -> list[dict[str, An
             if ft.truth is None or ft.cylinder_index is None or ft.cloud.rgb is None:
                 continue
             ci = np.asarray(ft.cylinder_index)
+            # Every cylinder's count in one pass; a mask only for the one that is best seen.
+            counts = np.bincount(ci.astype(np.int64) + 1, minlength=len(ft.truth.cylinders) + 1)
             for j, cyl in enumerate(ft.truth.cylinders):
-                sel = ci == j
-                n = int(sel.sum())
+                n = int(counts[j + 1])
                 if n < 20:
                     continue
                 key = (name, cyl.color)
                 if key in best and best[key]["points"] >= n:
                     continue
-                rgb, h, s, v = _mean_hsv(np.asarray(ft.cloud.rgb)[sel])
+                rgb, h, s, v = _mean_hsv(np.asarray(ft.cloud.rgb)[ci == j])
                 best[key] = {"recording": name, "frame": ft.index, "color": cyl.color,
                              "rgb": rgb, "h": h, "s": s, "v": v, "points": n}
     return list(best.values())[:limit]
@@ -387,9 +388,8 @@ def inlier_ratios(truths: dict[str, Any], box: tuple[list[float], list[float]] |
         for ft in rt.frames[:5]:
             if ft.truth is None or ft.plane_index is None or ft.cylinder_index is None:
                 continue
-            xyz = np.asarray(ft.cloud.xyz)
-            inb = finite_rows(xyz) & in_box(xyz, lo, hi)
-            n = int(inb.sum())
+            inb = input_box(ft, lo, hi).rows  # the checks' (cached) rows inside the box
+            n = len(inb)
             if n == 0:
                 continue
             pi, ci = np.asarray(ft.plane_index)[inb], np.asarray(ft.cylinder_index)[inb]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -102,22 +103,63 @@ def finite_input(ft: FrameTruth) -> np.ndarray:
     return got
 
 
-def input_in_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """``in_box`` over :func:`finite_input`, computed once per frame and box."""
-    key = ("in_box", tuple(np.asarray(lo, float).tolist()), tuple(np.asarray(hi, float).tolist()))
+@dataclass
+class BoxView:
+    """The input points of one frame inside one box.
+
+    Attributes:
+        rows: Their cloud indices, ascending (finite rows only: NaN is outside every box).
+        xyz: Their (M, 3) float32 points, ``cloud.xyz[rows]``: the box stage a correct node
+            publishes, in the same order.
+    """
+
+    rows: np.ndarray
+    xyz: np.ndarray
+
+    def float64(self) -> np.ndarray:
+        """The points widened to float64 (exactly), made once."""
+        if self._f64 is None:
+            self._f64 = self.xyz.astype(np.float64)
+        return self._f64
+
+    _f64: np.ndarray | None = None
+
+
+def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
+    """The frame's input points inside ``lo..hi``, computed once per frame and box.
+
+    Tested on the whole organized cloud: a NaN fails every comparison, so the rows are the
+    finite rows inside the box without building the finite rows first.
+    """
+    key = ("box", tuple(np.asarray(lo, float).tolist()), tuple(np.asarray(hi, float).tolist()))
     got = ft.derived.get(key)
     if got is None:
-        got = ft.derived[key] = in_box(finite_input(ft), lo, hi)
+        xyz = np.asarray(ft.cloud.xyz, dtype=np.float32).reshape(-1, 3)
+        rows = np.flatnonzero(in_box(xyz, lo, hi))
+        got = ft.derived[key] = BoxView(rows, xyz[rows])
     return got
 
 
-def input_match(ft: FrameTruth, pc: PublishedCloud, hint: np.ndarray | None = None) -> PointMatch:
+def input_in_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``in_box`` over :func:`finite_input` (a mask aligned with the finite rows), once."""
+    key = ("in_box", tuple(np.asarray(lo, float).tolist()), tuple(np.asarray(hi, float).tolist()))
+    got = ft.derived.get(key)
+    if got is None:
+        rows = frame_index(ft).rows
+        got = np.zeros(len(rows), dtype=bool)
+        got[np.searchsorted(rows, input_box(ft, lo, hi).rows)] = True
+        ft.derived[key] = got
+    return got
+
+
+def input_match(ft: FrameTruth, pc: PublishedCloud, box: BoxView | None = None) -> PointMatch:
     """The finite rows of a published cloud matched to the frame's input rows, once.
 
     Args:
         ft: The input frame the cloud was published for.
         pc: The published cloud (decoded).
-        hint: Ascending cloud indices the rows are likely copies of (only makes it faster).
+        box: The input points inside the box, which the rows are likely copies of, in order
+            (only makes it faster).
 
     Returns:
         The match of ``finite_points(pc.cloud.xyz)`` against the input.
@@ -126,7 +168,10 @@ def input_match(ft: FrameTruth, pc: PublishedCloud, hint: np.ndarray | None = No
     got = pc.derived.get(key)
     if got is None:
         assert pc.cloud is not None
-        got = pc.derived[key] = frame_index(ft).lookup(finite_points(pc.cloud.xyz), hint)
+        q = finite_points(pc.cloud.xyz)
+        got = pc.derived[key] = (
+            frame_index(ft).lookup(q) if box is None else
+            frame_index(ft).lookup(q, box.rows, box.xyz))
     return got
 
 
@@ -182,14 +227,31 @@ def cell_keys(cells: np.ndarray) -> np.ndarray:
 def in_box(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Per row of ``xyz`` (N, 3), whether ``lo <= p <= hi`` in every axis (NaN: outside).
 
-    Column by column: numpy reduces a short last axis slowly.
+    Column by column on a contiguous copy of the columns: numpy reduces a short last axis
+    slowly and compares strided columns at a third of the speed. float32 points are compared
+    in float32 against the bounds rounded inwards, which keeps exactly the points a float64
+    comparison keeps.
     """
     xyz = np.asarray(xyz).reshape(-1, 3)
-    lo, hi = np.broadcast_to(lo, 3), np.broadcast_to(hi, 3)
-    out = (xyz[:, 0] >= lo[0]) & (xyz[:, 0] <= hi[0])
+    lo, hi = np.broadcast_to(np.asarray(lo, np.float64), 3), np.broadcast_to(
+        np.asarray(hi, np.float64), 3)
+    if xyz.dtype == np.float32:
+        lo, hi = _f32_inward(lo, hi)
+    cols = np.ascontiguousarray(xyz.T)
+    out = (cols[0] >= lo[0]) & (cols[0] <= hi[0])
     for ax in (1, 2):
-        out &= (xyz[:, ax] >= lo[ax]) & (xyz[:, ax] <= hi[ax])
+        out &= (cols[ax] >= lo[ax]) & (cols[ax] <= hi[ax])
     return out
+
+
+def _f32_inward(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The float32 bounds that keep, among float32 values, exactly those in ``lo..hi``."""
+    lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
+    up = lo32.astype(np.float64) < lo
+    lo32[up] = np.nextafter(lo32[up], np.float32(np.inf))
+    down = hi32.astype(np.float64) > hi
+    hi32[down] = np.nextafter(hi32[down], np.float32(-np.inf))
+    return lo32, hi32
 
 
 def cloud_topics(run: RunEvidence, recording: str | None = None) -> list[str]:

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from grader.evidence import (
     FrameRun,
@@ -303,6 +305,39 @@ def eligible(cyl: Cylinder, params: dict[str, Any]) -> bool:
         and np.all(c >= lo)
         and np.all(c <= hi)
     )
+
+
+def _load_lsap() -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+    """scipy's ``linear_sum_assignment``, loaded from its compiled module alone.
+
+    ``scipy.optimize`` imports a second of code (more on a loaded machine) that grading
+    never uses; the assignment lives in one extension module, ``scipy/optimize/_lsap``,
+    which is loaded here by its path (the same compiled function). Falls back to the
+    package import when the layout differs.
+    """
+    try:
+        import scipy
+
+        so = next((Path(scipy.__file__).parent / "optimize").glob("_lsap.*"))
+        spec = importlib.util.spec_from_file_location("scipy.optimize._lsap", so)
+        assert spec is not None and spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod.linear_sum_assignment
+    except Exception:  # any layout surprise: the ordinary (slower) import
+        from scipy.optimize import linear_sum_assignment
+
+        return linear_sum_assignment
+
+
+_LSAP: list[Callable[..., tuple[np.ndarray, np.ndarray]]] = []
+
+
+def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """scipy's optimal assignment (rows, cols) of a cost matrix, loaded on first use."""
+    if not _LSAP:
+        _LSAP.append(_load_lsap())
+    return _LSAP[0](cost)
 
 
 def assign(

@@ -10,11 +10,9 @@ import numpy as np
 
 from grader.checks.base import CheckContext, CheckResult, register
 from grader.checks.common import (
-    finite_input,
     finite_rows,
-    frame_index,
     held,
-    input_in_box,
+    input_box,
     input_match,
     sorted_unique,
 )
@@ -116,10 +114,21 @@ def plane_probes(seed: int) -> list[ProbeSpec]:
 
 
 def _cells(xyz: np.ndarray, grid: float) -> np.ndarray:
-    """Encode the grid cell of each point as one int64."""
-    # Clipped so a wild published point cannot overflow the 21-bit fields.
-    ijk = np.floor(np.clip(xyz, -1e4, 1e4) / grid).astype(np.int64) + (1 << 20)
-    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+    """Encode the grid cell of each point (N, 3) as one int64."""
+    # Clipped so a wild published point cannot overflow the 21-bit fields. Column by column
+    # on contiguous columns: the same numbers, at a fraction of the (N, 3) cost.
+    cols = np.ascontiguousarray(np.asarray(xyz, dtype=np.float64).reshape(-1, 3).T)
+    i, j, k = (np.floor(np.clip(c, -1e4, 1e4) / grid).astype(np.int64) + (1 << 20) for c in cols)
+    return (i << 42) | (j << 21) | k
+
+
+def _box_cells(ft: FrameTruth, params: dict[str, Any]) -> np.ndarray:
+    """Grid cells of the input points inside the box (box order), once per grid."""
+    key = ("box_cells", float(params["grid"]), *map(tuple, box_of(params)))
+    got = ft.derived.get(key)
+    if got is None:
+        got = ft.derived[key] = _cells(input_box(ft, *box_of(params)).xyz, float(params["grid"]))
+    return got
 
 
 def _dilate(cells: np.ndarray, k: int) -> np.ndarray:
@@ -146,61 +155,57 @@ def _cached_labels_fit(params: dict[str, Any]) -> bool:
     return tuple(float(x) for x in want) == LABEL_DEFAULTS
 
 
-def _input_labels(ft: FrameTruth, params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Plane and cylinder labels of the finite input rows (cloud order), computed once."""
-    key = ("labels", params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"])
+def _box_labels(ft: FrameTruth, params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Plane and cylinder labels of the input points inside the box (box order), once."""
+    key = ("box_labels", params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"])
     got = ft.derived.get(key)
     if got is None:
         assert ft.truth is not None
-        rows = frame_index(ft).rows
-        if (
-            ft.plane_index is not None
-            and ft.cylinder_index is not None
-            and len(ft.plane_index) == len(ft.cloud.xyz)
-        ):
-            got = (np.asarray(ft.plane_index)[rows], np.asarray(ft.cylinder_index)[rows])
+        box = input_box(ft, *box_of(params))
+        if _cached_labels(ft, params):
+            got = (np.asarray(ft.plane_index)[box.rows], np.asarray(ft.cylinder_index)[box.rows])
         else:
             got = label_points(
-                finite_input(ft), ft.truth,
+                box.xyz, ft.truth,
                 params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"],
             )
         ft.derived[key] = got
     return got
 
 
-def _input_cells(ft: FrameTruth, grid: float) -> np.ndarray:
-    """Grid cells of the finite input rows (cloud order), computed once per grid."""
-    key = ("cells", grid)
-    got = ft.derived.get(key)
-    if got is None:
-        got = ft.derived[key] = _cells(finite_input(ft).astype(np.float64), grid)
-    return got
+def _cached_labels(ft: FrameTruth, params: dict[str, Any]) -> bool:
+    """Whether the frame carries per-point labels (parsed cache) made with these tolerances."""
+    return (
+        _cached_labels_fit(params)
+        and ft.plane_index is not None
+        and ft.cylinder_index is not None
+        and len(ft.plane_index) == len(ft.cloud.xyz)
+    )
 
 
 def truth_cells(ft: FrameTruth, params: dict[str, Any]) -> FrameTruthCells:
     """Cells of the input frame's truth planes and cylinders inside the box."""
     assert ft.truth is not None
-    lo, hi = box_of(params)
-    pi, ci = _input_labels(ft, params)
-    inbox = input_in_box(ft, lo, hi)
-    p = finite_input(ft)[inbox].astype(np.float64)
-    pi, ci = pi[inbox], ci[inbox]
-    cells = _input_cells(ft, float(params["grid"]))[inbox]
+    box = input_box(ft, *box_of(params))
+    pi, ci = _box_labels(ft, params)
+    p = box.xyz
+    cells = _box_cells(ft, params)
     kinds = {k: pl.kind for k, pl in enumerate(ft.truth.planes)}
-    near_removable = np.zeros(len(p), dtype=bool)
+    # Cylinder points near a floor/table: only the cylinder points need the test.
+    on_cyl = np.flatnonzero(ci >= 0)
+    near_removable = np.zeros(len(on_cyl), dtype=bool)
     for pl in ft.truth.planes:
         if pl.kind in REMOVABLE:
             a, b, c, d = (float(x) for x in pl.coeffs)
             nrm = max(float(np.sqrt(a * a + b * b + c * c)), 1e-12)
-            near_removable |= np.abs(p @ np.array([a, b, c]) + d) / nrm <= float(
+            near_removable |= np.abs(
+                p[on_cyl].astype(np.float64) @ np.array([a, b, c]) + d) / nrm <= float(
                 params["plane_margin"]
             )
     removable = {k: sorted_unique(cells[pi == k]) for k, kind in kinds.items() if kind in REMOVABLE}
     walls = {k: sorted_unique(cells[pi == k]) for k, kind in kinds.items() if kind == "wall"}
-    cyls = {
-        j: sorted_unique(cells[(ci == j) & ~near_removable])
-        for j in range(len(ft.truth.cylinders))
-    }
+    cyl_cells, cyl_of = cells[on_cyl[~near_removable]], ci[on_cyl[~near_removable]]
+    cyls = {j: sorted_unique(cyl_cells[cyl_of == j]) for j in range(len(ft.truth.cylinders))}
     mc = int(params["min_cells"])
     return FrameTruthCells(
         {k: v for k, v in removable.items() if len(v) >= mc},
@@ -244,43 +249,42 @@ def _last_cloud(fr: FrameRun, topic: str) -> PublishedCloud | None:
     return clouds[-1] if clouds else None
 
 
-def _published_labels(
-    ft: FrameTruth, pc: PublishedCloud, xyz: np.ndarray, params: dict[str, Any]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Labels and grid cells of a published cloud's finite rows ``xyz`` (float64).
+def _published(
+    ft: FrameTruth, pc: PublishedCloud, params: dict[str, Any]
+) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:
+    """A published cloud's finite rows: how many, NaN rows dropped, their labels and cells.
 
-    Rows that are exact copies of input rows take the input's labels and cells (the same
-    numbers label_points and _cells give them); only the others are labelled here.
+    Rows that are exact copies of input rows take the input's labels (the parsed cache's)
+    and cells (the same bits give the same cells); only the others are labelled here. A
+    cloud that is the box's rows themselves reuses the box's labels and cells whole.
+
+    Returns:
+        ``(points, nan_dropped, plane_index, cylinder_index, cells)``.
     """
     assert ft.truth is not None and pc.cloud is not None
-    grid = float(params["grid"])
-    if len(xyz) == 0:
-        return (np.zeros(0, np.int16), np.zeros(0, np.int16), np.zeros(0, np.int64))
-    if pc.cloud.xyz.dtype != np.float32 or not _cached_labels_fit(params):
-        pi, ci = label_points(
-            xyz, ft.truth, params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"]
-        )
-        return pi, ci, _cells(xyz, grid)
-    ix = frame_index(ft)
-    lo, hi = box_of(params)
-    match = input_match(ft, pc, ix.rows[input_in_box(ft, lo, hi)])
+    tols = (params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"])
+    raw = np.asarray(pc.cloud.xyz).reshape(-1, 3)
+    fin = finite_rows(raw)
+    n, dropped = int(np.count_nonzero(fin)), int(len(fin) - np.count_nonzero(fin))
+    if n == 0:
+        return 0, dropped, np.zeros(0, np.int16), np.zeros(0, np.int16), np.zeros(0, np.int64)
+    if raw.dtype != np.float32 or not _cached_labels(ft, params):
+        xyz = raw[fin].astype(np.float64)
+        pi, ci = label_points(xyz, ft.truth, *tols)
+        return n, dropped, pi, ci, _cells(xyz, float(params["grid"]))
+    match = input_match(ft, pc, input_box(ft, *box_of(params)))
+    if match.copy_of_hint:
+        pi, ci = _box_labels(ft, params)
+        return n, dropped, pi, ci, _box_cells(ft, params)
+    xyz = raw[fin]
+    pcells = _cells(xyz, float(params["grid"]))
     found = match.found
-    # Position of each found row among the finite input rows.
-    at = np.searchsorted(ix.rows, match.index[found])
-    in_pi, in_ci = _input_labels(ft, params)
-    pi = np.empty(len(xyz), np.int16)
-    ci = np.empty(len(xyz), np.int16)
-    pcells = np.empty(len(xyz), np.int64)
-    pi[found], ci[found] = in_pi[at], in_ci[at]
-    pcells[found] = _input_cells(ft, grid)[at]
+    pi = np.asarray(ft.plane_index)[np.where(found, match.index, 0)]
+    ci = np.asarray(ft.cylinder_index)[np.where(found, match.index, 0)]
     if not found.all():
         rest = ~found
-        pi[rest], ci[rest] = label_points(
-            xyz[rest], ft.truth, params["plane_tol"], params["cylinder_tol"],
-            params["noise_per_z2"],
-        )
-        pcells[rest] = _cells(xyz[rest], grid)
-    return pi, ci, pcells
+        pi[rest], ci[rest] = label_points(xyz[rest], ft.truth, *tols)
+    return n, dropped, pi, ci, pcells
 
 
 def judge_frame(
@@ -308,12 +312,8 @@ def judge_frame(
             else f"nothing was published on {topic}"
         )
         return FrameOutcome(ft.index, False, why=why)
-    assert pc.cloud is not None
-    xyz = np.asarray(pc.cloud.xyz, dtype=np.float64).reshape(-1, 3)
-    fin = finite_rows(xyz)
-    xyz = xyz[fin]
-    out = FrameOutcome(ft.index, True, points=len(xyz), nan_dropped=int((~fin).sum()))
-    pi, ci, pcells = _published_labels(ft, pc, xyz, params)
+    n, dropped, pi, ci, pcells = _published(ft, pc, params)
+    out = FrameOutcome(ft.index, True, points=n, nan_dropped=dropped)
     k, kw = int(params["kept_neighbourhood"]), int(params["wall_neighbourhood"])
     reasons = []
     if cells.removable:

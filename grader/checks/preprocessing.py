@@ -10,16 +10,13 @@ from grader.checks.base import CheckContext, CheckResult, register
 from grader.checks.common import (
     SKELETON_BOX,
     SKELETON_VOXEL,
-    cell_keys,
     cloud_topics,
     config_box,
     config_voxel,
-    finite_input,
-    finite_points,
     finite_rows,
-    frame_index,
     in_box,
     in_sorted,
+    input_box,
     input_in_box,
     input_match,
     latest_cloud,
@@ -177,23 +174,26 @@ def _latest_clouds(fr):
 def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
     per_topic: dict[str, dict[str, Any]] = {}
     for fr, src in _frames_with_inputs(ctx):
-        expect = hint = None
+        box = None
         for topic, pc in _latest_clouds(fr):
             n_q = int(finite_rows(pc.cloud.xyz).sum())
             if n_q == 0:
                 continue
-            if expect is None:
-                expect = input_in_box(src, lo, hi)
-                hint = frame_index(src).rows[expect]
+            if box is None:
+                box = input_box(src, lo, hi)
             # Published rows matched to the input rows by their bits (the box stage is
             # usually an exact, in-order copy of the input rows inside the box: no search).
-            match = input_match(src, pc, hint)
+            match = input_match(src, pc, box)
             stats = per_topic.setdefault(topic, {"frames": 0, "exact": 0, "selection": 0})
             stats["frames"] += 1
             if match.found.mean() < 0.999:
                 continue  # not a selection of input points (e.g. voxel averages)
             stats["selection"] += 1
+            if match.copy_of_hint:
+                stats["exact"] += 1  # the box's rows themselves
+                continue
             got = match.selected()
+            expect = input_in_box(src, lo, hi)
             ok, _ = _got_match(got, expect, n_q - int(got.sum()))
             if not ok:
                 # A tolerance of one point in a thousand absorbs points exactly on a face.
@@ -255,6 +255,65 @@ def ctx_seed(ctx: CheckContext) -> int:
 # -- voxel grid ------------------------------------------------------------------------------
 
 
+DENSE_CELLS = 8_000_000  # occupancy as a bool grid up to this many cells (8 MB), else keys
+
+
+class _Occupied:
+    """The voxels a cloud occupies, as ``cell_keys`` of ``floor((p - origin) / v)`` are.
+
+    A dense bool grid over the cells' bounding range when it is small (one pass, no sort),
+    else the sorted keys; both answer exactly as the set of packed keys would.
+    """
+
+    def __init__(self, source: np.ndarray, origin: np.ndarray, v: float) -> None:
+        """Args: source: (3, N) float64 columns; origin: (3,) grid origin; v: voxel size."""
+        self.origin, self.v = origin, v
+        self.grid: np.ndarray | None = None
+        self.keys = np.zeros(0, np.int64)
+        cols = self._cols(source)
+        if source.shape[1] == 0:
+            self.count = 0
+            return
+        self.lo = [int(c.min()) for c in cols]
+        self.shape = [int(c.max()) - lo + 1 for c, lo in zip(cols, self.lo, strict=True)]
+        if int(np.prod(self.shape, dtype=np.float64)) <= DENSE_CELLS:
+            self.grid = np.zeros(int(np.prod(self.shape)), dtype=bool)
+            self.grid[self._flat(cols)] = True
+            self.count = int(np.count_nonzero(self.grid))
+        else:
+            self.keys = sorted_unique((cols[0] << 42) | (cols[1] << 21) | cols[2])
+            self.count = len(self.keys)
+
+    def _cols(self, t: np.ndarray) -> list[np.ndarray]:
+        # Per axis; cell_keys' offset and clip, so cells compare as its keys do.
+        out = []
+        for ax in range(3):
+            c = np.floor((t[ax] - self.origin[ax]) / self.v).astype(np.int64) + (1 << 20)
+            out.append(np.clip(c, 0, (1 << 21) - 1))
+        return out
+
+    def _flat(self, cols: list[np.ndarray]) -> np.ndarray:
+        return ((cols[0] - self.lo[0]) * self.shape[1] + (cols[1] - self.lo[1])) * self.shape[
+            2] + (cols[2] - self.lo[2])
+
+    def holds(self, q: np.ndarray) -> np.ndarray:
+        """Per point of ``q`` ((3, M) float64 columns), whether its voxel is occupied."""
+        cols = self._cols(q)
+        if self.grid is None:
+            return in_sorted(self.keys, (cols[0] << 42) | (cols[1] << 21) | cols[2])
+        inside = np.ones(q.shape[1], dtype=bool)
+        for c, lo, n in zip(cols, self.lo, self.shape, strict=True):
+            inside &= (c >= lo) & (c < lo + n)
+        out = np.zeros(q.shape[1], dtype=bool)
+        out[inside] = self.grid[self._flat([c[inside] for c in cols])]
+        return out
+
+
+def _columns(p: np.ndarray) -> np.ndarray:
+    """(N, 3) points as (3, N) contiguous float64 columns (exact widening)."""
+    return np.ascontiguousarray(np.asarray(p, dtype=np.float64).reshape(-1, 3).T)
+
+
 def _voxel_fit(
     q: np.ndarray, source: np.ndarray, v: float, memo: dict | None = None
 ) -> tuple[float, float, str]:
@@ -264,21 +323,25 @@ def _voxel_fit(
     clouds compared with the same source.
     """
     memo = {} if memo is None else memo
+    if "columns" not in memo:
+        memo["columns"] = _columns(source)
+    cols = memo["columns"]
+    qc = _columns(q)
     best = (np.inf, 0.0, "")
     for origin_name in ("0", "min", "half"):
         if (v, origin_name) not in memo:
-            origin = (np.zeros(3) if origin_name == "0" else source.min(axis=0)
+            origin = (np.zeros(3) if origin_name == "0" else cols.min(axis=1)
                       if origin_name == "min" else np.full(3, v / 2))
-            memo[(v, origin_name)] = (
-                origin, sorted_unique(cell_keys(np.floor((source - origin) / v))))
-        origin, occ_keys = memo[(v, origin_name)]
-        if len(occ_keys) == 0:
+            memo[(v, origin_name)] = _Occupied(cols, origin, v)
+        occ = memo[(v, origin_name)]
+        if occ.count == 0:
             continue
-        err = abs(len(q) - len(occ_keys)) / len(occ_keys)
-        q_keys = cell_keys(np.floor((q - origin) / v))
-        inside = float(in_sorted(occ_keys, q_keys).mean()) if len(q) else 0.0
+        err = abs(len(q) - occ.count) / occ.count
+        inside = float(occ.holds(qc).mean()) if len(q) else 0.0
         if (err, -inside) < (best[0], -best[1]):
             best = (err, inside, origin_name)
+        if best[0] == 0.0 and best[1] == 1.0:
+            break  # no later origin can beat an exact fit (ties keep the first)
     return best
 
 
@@ -331,12 +394,14 @@ def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
         memo: dict = {}
         for topic, pc in _latest_clouds(fr):
             if boxed is None:
-                boxed = finite_input(src)[input_in_box(src, lo, hi)].astype(np.float64)
+                boxed = input_box(src, lo, hi).xyz
             if len(boxed) == 0:
                 break
-            q = finite_points(pc.cloud.xyz).astype(np.float64)
-            if len(q) == 0 or len(q) >= 0.9 * len(boxed):
+            fin = finite_rows(pc.cloud.xyz)
+            n_q = int(np.count_nonzero(fin))
+            if n_q == 0 or n_q >= 0.9 * len(boxed):
                 continue  # not downsampled
+            q = np.asarray(pc.cloud.xyz).reshape(-1, 3)[fin]
             best = min(
                 ((_voxel_fit(q, boxed, v, memo), v) for v in sizes), key=lambda t: t[0][0]
             )
@@ -465,6 +530,11 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
                 if stretch > 1
                 else "."
             )
+        )
+    elif timing.get("reference_skipped") == "full point on raw times":
+        lines.append(
+            "The reference was not timed: your raw times earn the full point, and scaling "
+            "them for a slow machine could only shorten them."
         )
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")

@@ -104,7 +104,9 @@ class PointIndex:
         """The arrays that define the index (everything but the cloud)."""
         return {f: getattr(self, f) for f in FIELDS}
 
-    def lookup(self, q: np.ndarray, hint: np.ndarray | None = None) -> PointMatch:
+    def lookup(
+        self, q: np.ndarray, hint: np.ndarray | None = None, hint_xyz: np.ndarray | None = None
+    ) -> PointMatch:
         """Where each row of ``q`` is among the finite input rows.
 
         Args:
@@ -112,6 +114,7 @@ class PointIndex:
             hint: Ascending cloud indices of finite rows that ``q`` is likely a copy of, in
                 order (e.g. the input rows inside the box): when ``q`` equals them bit for bit
                 they are the answer, with no search.
+            hint_xyz: ``xyz[hint]`` as float32, when the caller holds it already.
 
         Returns:
             The match: per row its cloud index (-1: not an input row); where the cloud holds
@@ -119,10 +122,10 @@ class PointIndex:
         """
         qb = _bits(q)
         if hint is not None and len(hint) == len(qb) and np.array_equal(
-            qb, self.xyz[hint].view(np.uint32).reshape(-1, 3)
+            qb, _bits(self.xyz[hint] if hint_xyz is None else hint_xyz)
         ):
-            hint = np.asarray(hint, dtype=np.int64)
-            return PointMatch(self, hint, self.group[np.searchsorted(self.rows, hint)])
+            # The keys' positions are found only if asked for (most callers never ask).
+            return PointMatch(self, np.asarray(hint, dtype=np.int64), None, copy_of_hint=True)
         index = np.full(len(qb), -1, dtype=np.int64)
         keypos = np.full(len(qb), -1, dtype=np.int64)
         if len(qb) == 0 or len(self.keys) == 0:
@@ -146,11 +149,22 @@ class PointMatch:
 
     where: PointIndex
     index: np.ndarray  # per query row: its cloud index, -1 when not a finite input row
-    keypos: np.ndarray  # per query row: its key's position in ``where.keys``, -1 likewise
+    _keypos: np.ndarray | None  # per query row: its key's position in ``where.keys``, -1 likewise
+    # The query was the hint's rows, bit for bit and in order: every row found.
+    copy_of_hint: bool = False
+
+    @property
+    def keypos(self) -> np.ndarray:
+        """Per query row, its key's position in ``where.keys`` (-1: not an input row)."""
+        if self._keypos is None:
+            self._keypos = self.where.group[np.searchsorted(self.where.rows, self.index)]
+        return self._keypos
 
     @property
     def found(self) -> np.ndarray:
         """Per query row, whether it is a finite input row."""
+        if self.copy_of_hint:
+            return np.ones(len(self.index), dtype=bool)
         return self.index >= 0
 
     def selected(self) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from markupsafe import Markup
 
-from grader.checks.common import finite_input, frame_index, input_in_box
+from grader.checks.common import frame_index, input_box
 from grader.errors import GraderError
 from grader.report import svg
 from grader.report.page import env, excerpt, header, num, style, write
@@ -167,8 +167,8 @@ def stage_counts(evidence, truths: dict[str, Any], box: tuple[np.ndarray, np.nda
             src = inputs.get(fr.index)
             if src is not None:
                 # The checks' cached finite rows and box mask of this frame.
-                row["input"] = len(finite_input(src))
-                row["box"] = int(input_in_box(src, lo, hi).sum())
+                row["input"] = len(frame_index(src).rows)
+                row["box"] = len(input_box(src, lo, hi).rows)
             for t in topics:
                 clouds = fr.clouds_on(t)
                 if clouds:
@@ -237,6 +237,25 @@ def _hsv(rgb: np.ndarray) -> tuple[float, float, float]:
     return h * 360.0, s, v
 
 
+def _near_axis(src: Any, x: float, z: float, r: float, y_lo: float, y_hi: float) -> np.ndarray:
+    """Cloud indices (ascending) of the points within ``r`` of the vertical line at (x, z)
+    with ``y_lo <= y <= y_hi``: the points of a detected cylinder.
+
+    A cheap test on one contiguous column picks candidates (with a margin far above float32
+    rounding); the exact test runs on those alone, in the same float32 arithmetic as on the
+    whole cloud, so it keeps the same points. NaN rows fail every comparison.
+    """
+    cols = src.derived.get("columns")
+    if cols is None:
+        xyz = np.asarray(src.cloud.xyz, dtype=np.float32).reshape(-1, 3)
+        cols = src.derived["columns"] = np.ascontiguousarray(xyz.T)
+    cand = np.flatnonzero(np.abs(cols[0] - x) <= r + 1e-3)
+    cx, cy, cz = cols[0][cand], cols[1][cand], cols[2][cand]
+    sel = (cx - x) ** 2 + (cz - z) ** 2 <= r * r
+    sel &= (cy >= y_lo) & (cy <= y_hi)
+    return cand[sel]
+
+
 def label_rows(details: dict[str, Any], truths: dict[str, Any], box) -> list[dict[str, Any]]:
     """Each detected cylinder: mean colour of the input points inside it, HSV, label, truth."""
     rows = []
@@ -258,20 +277,13 @@ def label_rows(details: dict[str, Any], truths: dict[str, Any], box) -> list[dic
                 elif d.get("false_positive"):
                     row["truth"] = "(no cylinder there)"
                 if src is not None and src.cloud.rgb is not None and svg._finite(d.get("x"), d.get("z")):
-                    # The finite rows only, in cloud order (the same points, summed in order).
-                    xyz = finite_input(src)
-                    rgb = src.derived.get("finite_rgb")
-                    if rgb is None:
-                        rgb = src.derived["finite_rgb"] = np.asarray(src.cloud.rgb)[
-                            frame_index(src).rows]
                     r = float(d.get("r") or 0.055) + 0.01
-                    sel = (xyz[:, 0] - d["x"]) ** 2 + (xyz[:, 2] - d["z"]) ** 2 <= r * r
-                    sel &= (xyz[:, 1] >= lo[1]) & (xyz[:, 1] <= hi[1])
-                    if sel.sum() >= 5:
-                        m = rgb[sel].astype(float).mean(axis=0) / 255.0
+                    sel = _near_axis(src, float(d["x"]), float(d["z"]), r, lo[1], hi[1])
+                    if len(sel) >= 5:
+                        m = np.asarray(src.cloud.rgb)[sel].astype(float).mean(axis=0) / 255.0
                         h, s, v = _hsv(m)
                         row.update(rgb=[int(round(c * 255)) for c in m], h=h, s=s, v=v,
-                                   points=int(sel.sum()))
+                                   points=len(sel))
                 rows.append(row)
     return rows
 

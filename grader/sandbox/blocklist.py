@@ -120,18 +120,25 @@ def _installed_from() -> Path | None:
 
 def _cover(root: Path, keep: list[Path], depth: int = 3) -> list[Path]:
     """The largest parts of ``root`` that hold nothing of ``keep``."""
-    if not root.exists() or root in keep:
+    # Plain strings: pathlib's ``parents`` made this walk cost a second per job.
+    kept = [str(k) for k in keep]
+    return [Path(p) for p in _cover_str(str(root), set(kept), kept, depth)]
+
+
+def _cover_str(root: str, keep: set[str], kept: list[str], depth: int) -> list[str]:
+    if not os.path.exists(root) or root in keep:
         return []
-    if not any(root in k.parents for k in keep):
+    prefix = root if root.endswith(os.sep) else root + os.sep
+    if not any(k.startswith(prefix) for k in kept):
         return [root]
     if depth == 0:
         return []
     try:
-        children = sorted(root.iterdir())
+        children = sorted(os.path.join(root, n) for n in os.listdir(root))
     except OSError:
         return []
-    out: list[Path] = []
+    out: list[str] = []
     for c in children:
-        if not c.is_symlink():  # a link's target is not a part of root
-            out += _cover(c, keep, depth - 1)
+        if not os.path.islink(c):  # a link's target is not a part of root
+            out += _cover_str(c, keep, kept, depth - 1)
     return out
