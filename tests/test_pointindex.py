@@ -193,3 +193,121 @@ def test_parsed_cache_keeps_the_point_index(tmp_path: Path):
     assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
     q = xyz[[205, 301, 40]]
     assert np.array_equal(fr.point_index.lookup(q).index, want.lookup(q).index)
+
+
+# -- shortcuts the checks take on the box's rows -------------------------------------------------
+
+
+def _near_bounds_cloud(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """float32 points on, one ulp inside and one ulp outside each face, plus NaN and inf."""
+    pts = rng.uniform(-2.5, 2.5, (20000, 3)).astype(np.float32)
+    k = 0
+    for ax in range(3):
+        for bound in (lo[ax], hi[ax]):
+            b32 = np.float32(bound)
+            for v in (b32, np.nextafter(b32, np.float32(np.inf)),
+                      np.nextafter(b32, np.float32(-np.inf))):
+                pts[k:k + 50, ax] = v
+                k += 50
+    pts[k:k + 40] = np.nan
+    pts[k + 40:k + 60, 1] = np.inf
+    return pts
+
+
+def test_in_box_float32_agrees_with_float64_comparison():
+    from grader.checks.common import in_box
+
+    rng = np.random.default_rng(3)
+    # Bounds that float32 cannot hold exactly (0.2, 0.6, 1.1 ...) and one it can (1.0).
+    lo, hi = np.array([-1.0, -0.6, 0.2]), np.array([1.1, 0.6, 2.0])
+    pts = _near_bounds_cloud(rng, lo, hi)
+    p64 = pts.astype(np.float64)
+    want = np.all((p64 >= lo) & (p64 <= hi), axis=1)
+    assert np.array_equal(in_box(pts, lo, hi), want)
+    assert np.array_equal(in_box(p64, lo, hi), want)
+    assert 0 < want.sum() < len(pts)
+
+
+def test_input_box_rows_are_the_finite_rows_inside_the_box():
+    from grader.checks.common import finite_input, input_box, input_in_box
+
+    rng = np.random.default_rng(4)
+    lo, hi = np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
+    xyz = _near_bounds_cloud(rng, lo, hi)
+    ft = FrameTruth(0, 0, Cloud(xyz, None, 1, len(xyz), 0, "cam"), None)
+    box = input_box(ft, lo, hi)
+    fin = np.isfinite(xyz).all(axis=1)
+    want = np.flatnonzero(fin & np.all((xyz.astype(np.float64) >= lo)
+                                       & (xyz.astype(np.float64) <= hi), axis=1))
+    assert np.array_equal(box.rows, want)
+    assert np.array_equal(box.xyz, xyz[want])
+    # The finite-aligned mask the box stage's slow path compares against.
+    mask = input_in_box(ft, lo, hi)
+    assert np.array_equal(finite_input(ft)[mask], xyz[want])
+
+
+def test_box_stage_copy_skips_the_search_and_is_exact():
+    rng = np.random.default_rng(5)
+    xyz = _tricky_cloud(rng)
+    ix = PointIndex.build(xyz)
+    rows = ix.rows[::3]
+    m = ix.lookup(xyz[rows], rows, xyz[rows])
+    assert m.copy_of_hint and m.found.all()
+    assert np.array_equal(m.index, rows)
+    slow = ix.lookup(xyz[rows])
+    # Lazily found key positions equal the searched ones; the selection is the same.
+    assert np.array_equal(m.keypos, slow.keypos)
+    assert np.array_equal(m.selected(), slow.selected())
+    # One bit changed: not a copy any more, and the search finds the rest.
+    q = xyz[rows].copy()
+    q[5, 0] = np.nextafter(q[5, 0], np.float32(np.inf))
+    m2 = ix.lookup(q, rows, xyz[rows])
+    assert not m2.copy_of_hint and m2.found.sum() >= len(rows) - 1
+
+
+def test_voxel_occupancy_dense_and_keyed_agree_with_sorted_keys(monkeypatch):
+    from grader.checks import preprocessing as P
+    from grader.checks.common import cell_keys, in_sorted
+
+    rng = np.random.default_rng(6)
+    src = rng.uniform([-1, -0.6, 0.2], [1, 0.6, 2.0], (30000, 3))
+    q = np.vstack([src[::7] + rng.normal(0, 0.01, (len(src[::7]), 3)),
+                   rng.uniform(-5, 5, (500, 3)), [[1e9, 0, 0], [-1e9, 0, 0]]])
+    for v in (0.01, 0.02, 0.05):
+        for origin in (np.zeros(3), src.min(axis=0), np.full(3, v / 2)):
+            keys = sorted_unique(cell_keys(np.floor((src - origin) / v)))
+            want = in_sorted(keys, cell_keys(np.floor((q - origin) / v)))
+            for dense in (P.DENSE_CELLS, 0):  # 0: the sorted-keys fallback
+                monkeypatch.setattr(P, "DENSE_CELLS", dense)
+                occ = P._Occupied(P._columns(src), origin, v)
+                assert occ.count == len(keys)
+                assert np.array_equal(occ.holds(P._columns(q)), want)
+
+
+def test_assignment_loaded_alone_is_scipys():
+    from scipy.optimize import linear_sum_assignment as scipy_lsa
+
+    from grader.checks.matching import linear_sum_assignment
+
+    rng = np.random.default_rng(7)
+    for shape in ((1, 1), (3, 5), (6, 4), (8, 8)):
+        cost = np.round(rng.random(shape), 1)  # ties on purpose
+        got, want = linear_sum_assignment(cost), scipy_lsa(cost)
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+
+
+def test_report_colour_rows_pick_the_points_the_whole_cloud_test_picks():
+    from grader.report.render import _near_axis
+
+    rng = np.random.default_rng(8)
+    xyz = rng.uniform([-1.5, -0.8, 0.2], [1.5, 0.8, 3.0], (60000, 3)).astype(np.float32)
+    xyz[rng.random(len(xyz)) < 0.1] = np.nan
+    xyz[::131, 1] = np.inf
+    ft = FrameTruth(0, 0, Cloud(xyz, None, 1, len(xyz), 0, "cam"), None)
+    lo, hi = np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
+    for x, z, r in ((0.1, 1.0, 0.065), (-0.9, 1.9, 0.2), (1.2, 0.5, 0.1), (0.0, 5.0, 0.1)):
+        fin = np.isfinite(xyz).all(axis=1)
+        p = xyz[fin]
+        sel = (p[:, 0] - x) ** 2 + (p[:, 2] - z) ** 2 <= r * r
+        sel &= (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1])
+        assert np.array_equal(_near_axis(ft, x, z, r, lo[1], hi[1]), np.flatnonzero(fin)[sel])
