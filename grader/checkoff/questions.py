@@ -357,25 +357,28 @@ def _mean_hsv(rgb: np.ndarray) -> tuple[list[float], float, float, float]:
 
 def cylinder_colors(truths: dict[str, Any], limit: int = 8) -> list[dict[str, Any]]:
     """Mean colour and HSV of each truth cylinder's points (first frame it is best seen in)."""
-    best: dict[tuple[str, str], dict[str, Any]] = {}
+    # Counts first, colours after for the frames that win: a colour per win costs a gather.
+    best: dict[tuple[str, str], tuple[int, Any, int]] = {}
     for name, rt in (truths or {}).items():
         for ft in rt.frames:
             if ft.truth is None or ft.cylinder_index is None or ft.cloud.rgb is None:
                 continue
             ci = np.asarray(ft.cylinder_index)
-            # Every cylinder's count in one pass; a mask only for the one that is best seen.
-            counts = np.bincount(ci.astype(np.int64) + 1, minlength=len(ft.truth.cylinders) + 1)
             for j, cyl in enumerate(ft.truth.cylinders):
-                n = int(counts[j + 1])
+                n = int(np.count_nonzero(ci == j))
                 if n < 20:
                     continue
                 key = (name, cyl.color)
-                if key in best and best[key]["points"] >= n:
+                if key in best and best[key][0] >= n:
                     continue
-                rgb, h, s, v = _mean_hsv(np.asarray(ft.cloud.rgb)[ci == j])
-                best[key] = {"recording": name, "frame": ft.index, "color": cyl.color,
-                             "rgb": rgb, "h": h, "s": s, "v": v, "points": n}
-    return list(best.values())[:limit]
+                best[key] = (n, ft, j)
+    out = []
+    for (name, color), (n, ft, j) in list(best.items())[:limit]:
+        sel = np.asarray(ft.cylinder_index) == j
+        rgb, h, s, v = _mean_hsv(np.asarray(ft.cloud.rgb)[sel])
+        out.append({"recording": name, "frame": ft.index, "color": color,
+                    "rgb": rgb, "h": h, "s": s, "v": v, "points": n})
+    return out
 
 
 def inlier_ratios(truths: dict[str, Any], box: tuple[list[float], list[float]] | None
