@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from grader.recordings.derivedcache import FrameStore
 from grader.recordings.model import Cloud
 from grader.recordings.pointindex import PointIndex
 from grader.recordings.truth import TruthFrame
@@ -177,6 +178,8 @@ class FrameTruth:
     point_index: PointIndex | None = None  # the finite rows keyed by their bits (parsed cache)
     # Per-frame structures the checks share (box masks, grid cells), computed once.
     derived: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
+    # Where those structures are kept for the next grade (a cached recording's frames only).
+    store: FrameStore | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass

@@ -311,3 +311,35 @@ def test_report_colour_rows_pick_the_points_the_whole_cloud_test_picks():
         sel = (p[:, 0] - x) ** 2 + (p[:, 2] - z) ** 2 <= r * r
         sel &= (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1])
         assert np.array_equal(_near_axis(ft, x, z, r, lo[1], hi[1]), np.flatnonzero(fin)[sel])
+
+
+def test_voxel_occupancy_and_box_rows_read_back_from_the_derived_store(tmp_path: Path):
+    from grader.checks import preprocessing as P
+    from grader.checks.common import input_box
+    from grader.recordings.derivedcache import FrameStore
+
+    rng = np.random.default_rng(9)
+    xyz = rng.uniform([-1.5, -0.8, 0.0], [1.5, 0.8, 3.0], (50000, 3)).astype(np.float32)
+    xyz[::11] = np.nan
+    lo, hi = np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
+    q = xyz[np.isfinite(xyz).all(axis=1)][::5].astype(np.float64)
+
+    def frame():
+        return FrameTruth(0, 0, Cloud(xyz, None, 1, len(xyz), 0, "cam"), None,
+                          store=FrameStore(tmp_path / "derived", 0))
+
+    fits = []
+    for _ in range(2):  # made and stored, then read back
+        ft = frame()
+        box = input_box(ft, lo, hi)
+        fits.append([P._voxel_fit(q, box.xyz, v, {}, ft.store, (*lo, *hi)) for v in (0.02, 0.05)])
+        assert np.array_equal(box.rows, np.flatnonzero(
+            np.isfinite(xyz).all(axis=1) & np.all((xyz >= lo) & (xyz <= hi), axis=1)))
+    assert fits[0] == fits[1] == [P._voxel_fit(q, input_box(frame(), lo, hi).xyz, v)
+                                  for v in (0.02, 0.05)]
+    assert len(list((tmp_path / "derived").glob("0-voxel-*"))) == 2 * 3 * 3
+    # A damaged array is made again, never trusted.
+    for f in (tmp_path / "derived").glob("0-voxel-*.head.npy"):
+        np.save(f, np.array([1, 2], dtype=np.int64))
+    assert [P._voxel_fit(q, input_box(frame(), lo, hi).xyz, v, {}, frame().store, (*lo, *hi))
+            for v in (0.02, 0.05)] == fits[0]

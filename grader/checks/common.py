@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from grader.evidence import FrameRun, FrameTruth, PublishedCloud, RunEvidence
+from grader.recordings.derivedcache import store_key
 from grader.recordings.pointindex import PointIndex, PointMatch
 from grader.recordings.pointindex import finite_rows as finite_rows  # re-exported
 from grader.recordings.pointindex import row_keys as row_keys  # re-exported for the checks
@@ -84,7 +85,22 @@ def config_voxel(config: dict[str, Any]) -> tuple[float, str] | None:
 
 
 def finite_points(cloud_xyz: np.ndarray) -> np.ndarray:
-    return cloud_xyz[finite_rows(cloud_xyz)]
+    """The finite rows of (N, 3) points, in order (the array itself when all are finite)."""
+    return take_rows(cloud_xyz, finite_rows(cloud_xyz))
+
+
+def take_rows(xyz: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``xyz[mask]`` for (N, 3) points and a row mask, several times faster.
+
+    numpy gathers (N, 3) rows by a boolean mask or an index array at a fraction of the speed
+    of ``np.take(..., axis=0)``; an all-true mask gathers nothing.
+    """
+    xyz = np.asarray(xyz).reshape(-1, 3)
+    if mask.dtype == bool:
+        if mask.all():
+            return xyz
+        mask = np.flatnonzero(mask)
+    return np.take(xyz, mask, axis=0)
 
 
 def frame_index(ft: FrameTruth) -> PointIndex:
@@ -99,7 +115,7 @@ def finite_input(ft: FrameTruth) -> np.ndarray:
     got = ft.derived.get("finite")
     if got is None:
         ix = frame_index(ft)
-        got = ft.derived["finite"] = ix.xyz[ix.rows]
+        got = ft.derived["finite"] = take_rows(ix.xyz, ix.rows)
     return got
 
 
@@ -135,8 +151,13 @@ def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
     got = ft.derived.get(key)
     if got is None:
         xyz = np.asarray(ft.cloud.xyz, dtype=np.float32).reshape(-1, 3)
-        rows = np.flatnonzero(in_box(xyz, lo, hi))
-        got = ft.derived[key] = BoxView(rows, xyz[rows])
+        name = store_key("box", __file__, *key[1], *key[2])
+        rows = ft.store.get(name) if ft.store is not None else None
+        if rows is None or rows.dtype != np.int32 or rows.ndim != 1:
+            rows = np.flatnonzero(in_box(xyz, lo, hi)).astype(np.int32)
+            if ft.store is not None:
+                ft.store.put(name, rows)  # the next grade of this recording reads them
+        got = ft.derived[key] = BoxView(rows, take_rows(xyz, rows))
     return got
 
 

@@ -15,10 +15,12 @@ from grader.checks.common import (
     input_box,
     input_match,
     sorted_unique,
+    take_rows,
 )
 from grader.checks.conventions import pick_probe, probe_seed, read_plane_return
 from grader.checks.matching import box_of, frame_error, graded_recordings, pair_frames, run_problem
 from grader.evidence import FrameRun, FrameTruth, ProbeSpec, PublishedCloud
+from grader.recordings.derivedcache import store_key
 from grader.recordings.labels import LABEL_DEFAULTS, label_points
 
 CATEGORY = "plane_segmentation"
@@ -124,10 +126,17 @@ def _cells(xyz: np.ndarray, grid: float) -> np.ndarray:
 
 def _box_cells(ft: FrameTruth, params: dict[str, Any]) -> np.ndarray:
     """Grid cells of the input points inside the box (box order), once per grid."""
-    key = ("box_cells", float(params["grid"]), *map(tuple, box_of(params)))
+    lo, hi = box_of(params)
+    key = ("box_cells", float(params["grid"]), *lo, *hi)
     got = ft.derived.get(key)
     if got is None:
-        got = ft.derived[key] = _cells(input_box(ft, *box_of(params)).xyz, float(params["grid"]))
+        name = store_key("cells", __file__, *key[1:])
+        got = ft.store.get(name) if ft.store is not None else None
+        if got is None or got.dtype != np.int64 or len(got) != len(input_box(ft, lo, hi).rows):
+            got = _cells(input_box(ft, lo, hi).xyz, float(params["grid"]))
+            if ft.store is not None:
+                ft.store.put(name, got)
+        ft.derived[key] = got
     return got
 
 
@@ -269,14 +278,15 @@ def _published(
     if n == 0:
         return 0, dropped, np.zeros(0, np.int16), np.zeros(0, np.int16), np.zeros(0, np.int64)
     if raw.dtype != np.float32 or not _cached_labels(ft, params):
-        xyz = raw[fin].astype(np.float64)
+        xyz = take_rows(raw, fin).astype(np.float64)
         pi, ci = label_points(xyz, ft.truth, *tols)
         return n, dropped, pi, ci, _cells(xyz, float(params["grid"]))
-    match = input_match(ft, pc, input_box(ft, *box_of(params)))
-    if match.copy_of_hint:
+    box = input_box(ft, *box_of(params))
+    match = input_match(ft, pc, box)
+    if _is_rows(match.index, box.rows):
         pi, ci = _box_labels(ft, params)
         return n, dropped, pi, ci, _box_cells(ft, params)
-    xyz = raw[fin]
+    xyz = take_rows(raw, fin)
     pcells = _cells(xyz, float(params["grid"]))
     found = match.found
     pi = np.asarray(ft.plane_index)[np.where(found, match.index, 0)]
@@ -285,6 +295,43 @@ def _published(
         rest = ~found
         pi[rest], ci[rest] = label_points(xyz[rest], ft.truth, *tols)
     return n, dropped, pi, ci, pcells
+
+
+def _is_rows(index: np.ndarray, rows: np.ndarray) -> bool:
+    """Whether matched cloud indices are exactly ``rows``, in order."""
+    return len(index) == len(rows) and bool(np.array_equal(index, rows))
+
+
+def _box_copy(ft: FrameTruth, pc: PublishedCloud, params: dict[str, Any]) -> bool:
+    """Whether the cloud is the box's own input rows, bit for bit and in order."""
+    match = pc.derived.get(("input_match", id(ft)))
+    return match is not None and _is_rows(match.index, input_box(ft, *box_of(params)).rows)
+
+
+def _measure(out: FrameOutcome, cells: FrameTruthCells, pi: np.ndarray, ci: np.ndarray,
+             pcells: np.ndarray, params: dict[str, Any]) -> None:
+    """Fill ``out``'s shares: truth plane cells emptied, cylinder and wall cells still held."""
+    k, kw = int(params["kept_neighbourhood"]), int(params["wall_neighbourhood"])
+    if cells.removable:
+        total = left = 0
+        for p, tc in cells.removable.items():
+            still = held(tc, pcells[pi == p])
+            total += len(tc)
+            left += int(still.sum())
+            out.per_plane[f"{cells.kinds[p]}#{p}"] = 1.0 - float(still.mean())
+        out.removed = 1.0 - left / total
+    if cells.cylinders:
+        total = kept = 0
+        for j, tc in cells.cylinders.items():
+            kept += int(held(tc, _dilate(sorted_unique(pcells[ci == j]), k)).sum())
+            total += len(tc)
+        out.kept = kept / total
+    if cells.walls:
+        total = kept = 0
+        for w, tc in cells.walls.items():
+            kept += int(held(tc, _dilate(sorted_unique(pcells[pi == w]), kw)).sum())
+            total += len(tc)
+        out.wall_kept = kept / total
 
 
 def judge_frame(
@@ -314,28 +361,17 @@ def judge_frame(
         return FrameOutcome(ft.index, False, why=why)
     n, dropped, pi, ci, pcells = _published(ft, pc, params)
     out = FrameOutcome(ft.index, True, points=n, nan_dropped=dropped)
-    k, kw = int(params["kept_neighbourhood"]), int(params["wall_neighbourhood"])
+    if _box_copy(ft, pc, params):
+        # The box's own points: every truth cell was made from them, so each still holds
+        # its surface (what the set tests find, without making them).
+        if cells.removable:
+            out.per_plane = {f"{cells.kinds[p]}#{p}": 0.0 for p in cells.removable}
+            out.removed = 0.0
+        out.kept = 1.0 if cells.cylinders else None
+        out.wall_kept = 1.0 if cells.walls else None
+    else:
+        _measure(out, cells, pi, ci, pcells, params)
     reasons = []
-    if cells.removable:
-        total = left = 0
-        for p, tc in cells.removable.items():
-            still = held(tc, pcells[pi == p])
-            total += len(tc)
-            left += int(still.sum())
-            out.per_plane[f"{cells.kinds[p]}#{p}"] = 1.0 - float(still.mean())
-        out.removed = 1.0 - left / total
-    if cells.cylinders:
-        total = kept = 0
-        for j, tc in cells.cylinders.items():
-            kept += int(held(tc, _dilate(sorted_unique(pcells[ci == j]), k)).sum())
-            total += len(tc)
-        out.kept = kept / total
-    if cells.walls:
-        total = kept = 0
-        for w, tc in cells.walls.items():
-            kept += int(held(tc, _dilate(sorted_unique(pcells[pi == w]), kw)).sum())
-            total += len(tc)
-        out.wall_kept = kept / total
     rf, kf, wf = (
         float(params["removed_fraction"]),
         float(params["kept_fraction"]),

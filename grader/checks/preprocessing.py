@@ -24,9 +24,11 @@ from grader.checks.common import (
     points_from_return,
     row_keys,
     sorted_unique,
+    take_rows,
 )
 from grader.checks.timing import ros_time, simulate_playback
 from grader.evidence import ProbeSpec
+from grader.recordings.derivedcache import FrameStore, store_key
 
 BOX_METHODS = [
     "box_filter",
@@ -284,6 +286,37 @@ class _Occupied:
             self.keys = sorted_unique((cols[0] << 42) | (cols[1] << 21) | cols[2])
             self.count = len(self.keys)
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(origin and size, counts and range, grid bits or keys): what :meth:`from_arrays` reads."""
+        dense = self.grid is not None
+        head = np.array([int(dense), self.count, *(getattr(self, "lo", [0, 0, 0])),
+                         *(getattr(self, "shape", [0, 0, 0]))], dtype=np.int64)
+        body = np.packbits(self.grid) if dense else self.keys
+        return np.array([*self.origin, self.v], dtype=np.float64), head, body
+
+    @classmethod
+    def from_arrays(cls, where: np.ndarray, head: np.ndarray, body: np.ndarray) -> _Occupied:
+        """The occupancy :meth:`arrays` described (e.g. read back from the derived cache)."""
+        if where.shape != (4,) or head.shape != (8,) or body.ndim != 1:
+            raise ValueError("not an occupancy")
+        occ = cls.__new__(cls)
+        occ.origin, occ.v = np.array(where[:3], dtype=np.float64), float(where[3])
+        dense, occ.count = bool(head[0]), int(head[1])
+        occ.lo, occ.shape = [int(x) for x in head[2:5]], [int(x) for x in head[5:8]]
+        occ.grid, occ.keys = None, np.zeros(0, np.int64)
+        if dense:
+            n = int(np.prod(occ.shape))
+            if body.dtype != np.uint8 or len(body) != (n + 7) // 8:
+                raise ValueError("grid of the wrong size")
+            occ.grid = np.unpackbits(body, count=n).view(bool)
+            found = int(np.count_nonzero(occ.grid))
+        else:
+            occ.keys = np.asarray(body, dtype=np.int64)
+            found = len(occ.keys)
+        if found != occ.count:
+            raise ValueError("count does not match")
+        return occ
+
     def _cols(self, t: np.ndarray) -> list[np.ndarray]:
         # Per axis; cell_keys' offset and clip, so cells compare as its keys do.
         out = []
@@ -315,24 +348,21 @@ def _columns(p: np.ndarray) -> np.ndarray:
 
 
 def _voxel_fit(
-    q: np.ndarray, source: np.ndarray, v: float, memo: dict | None = None
+    q: np.ndarray, source: np.ndarray, v: float, memo: dict | None = None,
+    store: FrameStore | None = None, box_key: tuple = (),
 ) -> tuple[float, float, str]:
     """(count ratio error, fraction of outputs inside an occupied voxel, grid origin used).
 
     ``memo`` keeps the occupied cells of ``source`` per voxel size and origin, for several
-    clouds compared with the same source.
+    clouds compared with the same source; ``store`` (with the ``box_key`` that made
+    ``source``) keeps them for the next grade of the recording.
     """
     memo = {} if memo is None else memo
-    if "columns" not in memo:
-        memo["columns"] = _columns(source)
-    cols = memo["columns"]
     qc = _columns(q)
     best = (np.inf, 0.0, "")
     for origin_name in ("0", "min", "half"):
         if (v, origin_name) not in memo:
-            origin = (np.zeros(3) if origin_name == "0" else cols.min(axis=1)
-                      if origin_name == "min" else np.full(3, v / 2))
-            memo[(v, origin_name)] = _Occupied(cols, origin, v)
+            memo[(v, origin_name)] = _occupied(source, v, origin_name, memo, store, box_key)
         occ = memo[(v, origin_name)]
         if occ.count == 0:
             continue
@@ -343,6 +373,29 @@ def _voxel_fit(
         if best[0] == 0.0 and best[1] == 1.0:
             break  # no later origin can beat an exact fit (ties keep the first)
     return best
+
+
+def _occupied(source: np.ndarray, v: float, origin_name: str, memo: dict,
+              store: FrameStore | None, box_key: tuple) -> _Occupied:
+    """The occupancy of ``source`` at ``v`` and the named origin: stored, or made (and stored)."""
+    name = store_key("voxel", __file__, *box_key, v, origin_name) if store else ""
+    if store is not None:
+        parts = [store.get(f"{name}.{p}") for p in ("where", "head", "body")]
+        if all(p is not None for p in parts):
+            try:
+                return _Occupied.from_arrays(*parts)
+            except (ValueError, IndexError, TypeError):
+                pass  # unreadable: make it again
+    if "columns" not in memo:
+        memo["columns"] = _columns(source)
+    cols = memo["columns"]
+    origin = (np.zeros(3) if origin_name == "0" else cols.min(axis=1)
+              if origin_name == "min" else np.full(3, v / 2))
+    occ = _Occupied(cols, origin, v)
+    if store is not None:
+        for p, arr in zip(("where", "head", "body"), occ.arrays(), strict=True):
+            store.put(f"{name}.{p}", arr)
+    return occ
 
 
 @register("voxel_grid")
@@ -401,9 +454,10 @@ def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
             n_q = int(np.count_nonzero(fin))
             if n_q == 0 or n_q >= 0.9 * len(boxed):
                 continue  # not downsampled
-            q = np.asarray(pc.cloud.xyz).reshape(-1, 3)[fin]
+            q = take_rows(pc.cloud.xyz, fin)
             best = min(
-                ((_voxel_fit(q, boxed, v, memo), v) for v in sizes), key=lambda t: t[0][0]
+                ((_voxel_fit(q, boxed, v, memo, src.store, (*lo, *hi)), v) for v in sizes),
+                key=lambda t: t[0][0],
             )
             (err, inside, origin), v = best
             st = out.setdefault(

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from grader.evidence import FrameTruth, RecordingTruth
+from grader.recordings.derivedcache import FrameStore
 from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud
 from grader.recordings.pointindex import FIELDS, PointIndex
@@ -25,6 +26,7 @@ from grader.recordings.truthfix import fix_path_for
 
 FORMAT = "parsed-cache/2"
 META = "meta.json"
+DERIVED = "derived"  # the checks' per-frame arrays (derivedcache), added by later grades
 
 
 def parsed_root(frame_root: Path) -> Path:
@@ -73,7 +75,8 @@ def load_parsed(
             cyl = arr(f"cyl{i}") if m["labels"] else None
             index = PointIndex.from_arrays({f: arr(f"{f}{i}") for f in FIELDS}, xyz)
             frames.append(FrameTruth(m["index"], m["stamp_ns"], cloud,
-                                     by_stamp.get(m["stamp_ns"]), plane, cyl, index))
+                                     by_stamp.get(m["stamp_ns"]), plane, cyl, index,
+                                     store=FrameStore(folder / DERIVED, i)))
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return RecordingTruth(name, str(path), frames)
@@ -83,7 +86,8 @@ def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | 
     """Store a decoded recording, with each frame's point index (built here when missing).
 
     The folder is written privately and renamed into place, so a reader never sees half of
-    it; when concurrent batch children race, the first rename wins.
+    it; when concurrent batch children race, the first rename wins. Each frame is given its
+    derived store there, so what this grade's checks derive serves the next grade too.
     """
     root.mkdir(parents=True, exist_ok=True)
     dest = root / _key(path, topic, truth_path)
@@ -110,5 +114,8 @@ def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | 
             os.rename(tmp, dest)
         except OSError:  # another grade stored it first: keep that one
             pass
+        if dest.is_dir():
+            for i, fr in enumerate(rec.frames):
+                fr.store = FrameStore(dest / DERIVED, i)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
