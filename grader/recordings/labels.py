@@ -252,7 +252,7 @@ def _planes(
         count += inn
         # Arithmetic, not a boolean-mask store (several times slower on a mixed mask): right
         # for the points on one plane; the rest are chosen below.
-        label += inn.view(np.int8) * np.int16(k + 1)
+        label += np.multiply(inn.view(np.int8), k + 1, dtype=np.int16)
     plane_index[:] = label
     multi = np.flatnonzero(count > 1)
     if len(multi):
