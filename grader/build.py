@@ -17,6 +17,7 @@ import yaml
 
 from grader.errors import GraderError
 from grader.resources import data_root, package_dir
+from grader.yamlfile import load_yaml
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 EDITION_FILE = "EDITION"
@@ -43,7 +44,7 @@ def withheld(rubrics: Path) -> Withheld:
     """Collect the hidden check ids and hidden recordings of every bundled rubric."""
     w = Withheld()
     for path in sorted(rubrics.glob("*.yaml")):
-        doc = yaml.safe_load(path.read_text("utf-8")) or {}
+        doc = load_yaml(path.read_text("utf-8")) or {}
         w.recordings |= {str(r) for r in doc.get("hidden_recordings") or []}
         for cat in (doc.get("categories") or {}).values():
             for chk in cat.get("checks") or []:
@@ -118,7 +119,7 @@ def stage_student_tree(stage: Path, source_root: Path | None = None) -> Withheld
     (stage / "rubrics").mkdir()
     public_recordings: set[str] = set()
     for path in sorted(rubrics.glob("*.yaml")):
-        doc = public_rubric_doc(yaml.safe_load(path.read_text("utf-8")) or {})
+        doc = public_rubric_doc(load_yaml(path.read_text("utf-8")) or {})
         doc.pop("questions", None)
         public_recordings |= set(doc.get("recordings") or [])
         if doc.get("timing", {}).get("recording"):
@@ -177,7 +178,7 @@ def wheel_leaks(wheel: Path, w: Withheld) -> list[str]:
                     if re.search(rf"@register\(\s*['\"]{re.escape(cid)}['\"]", text):
                         leaks.append(f"{name}: hidden check {cid}")
             if name.endswith(".yaml") and "/rubrics/" in name:
-                doc = yaml.safe_load(zf.read(name)) or {}
+                doc = load_yaml(zf.read(name)) or {}
                 for cat in (doc.get("categories") or {}).values() if isinstance(doc, dict) else []:
                     for chk in cat.get("checks") or []:
                         if not chk.get("public", True) or chk.get("id") in w.checks:

@@ -16,6 +16,7 @@ from typing import Any
 
 from grader.build import BuildError
 from grader.rubric import Rubric, RubricError, load_rubric
+from grader.yamlfile import load_yaml
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 GLOBAL_LIMIT = 600.0  # Gradescope's default time limit for the whole run
@@ -116,7 +117,7 @@ def rubric_files(rubric: Rubric) -> dict[str, bytes]:
             moved[key] = rel
         files[rel] = Path(p).read_bytes()
     if moved:
-        doc = yaml.safe_load(path.read_text("utf-8"))
+        doc = load_yaml(path.read_text("utf-8"))
         doc.update(moved)
         files[path.name] = yaml.safe_dump(doc, sort_keys=False).encode()
     else:

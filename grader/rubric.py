@@ -10,6 +10,7 @@ import yaml
 
 from grader.errors import GraderError
 from grader.resources import rubrics_dir
+from grader.yamlfile import load_yaml
 
 
 class RubricError(GraderError):
@@ -119,7 +120,7 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
     if not path.suffix and not path.exists():
         path = rubrics_dir() / f"{path}.yaml"
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = load_yaml(path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise RubricError(f"{path}: no such rubric file") from exc
     except (OSError, yaml.YAMLError) as exc:

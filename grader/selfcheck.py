@@ -13,6 +13,7 @@ import yaml
 
 from grader.errors import GraderError
 from grader.rubric import Rubric, RubricError, load_rubric
+from grader.yamlfile import load_yaml
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 OUTPUT_LINES = 8  # lines of each failed check's explanation printed
@@ -44,7 +45,7 @@ HINTS = {
 def hidden_recordings(rubric: Rubric) -> list[str]:
     """Recordings the rubric keeps for the real grade (key ``hidden_recordings``)."""
     try:
-        doc = yaml.safe_load(Path(rubric.path).read_text("utf-8")) or {}
+        doc = load_yaml(Path(rubric.path).read_text("utf-8")) or {}
     except (OSError, yaml.YAMLError):
         return []
     return [str(n) for n in doc.get("hidden_recordings") or []]

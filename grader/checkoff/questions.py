@@ -16,6 +16,7 @@ from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
 from grader.checkoff.hueband import contains, describe
 from grader.checks.common import input_box
+from grader.yamlfile import load_yaml
 
 QUOTE = 72  # characters of a code line quoted in a question
 PIPELINE_ROLES = ("box", "voxel", "normals", "plane", "cluster", "cylinder", "hsv", "classify")
@@ -55,7 +56,7 @@ def load_bank(path: Path) -> dict[str, Any]:
         CheckoffError: The file is missing or malformed.
     """
     try:
-        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        doc = load_yaml(Path(path).read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as exc:
         raise CheckoffError(f"{path}: cannot read the question bank: {exc}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("questions"), list):

@@ -13,6 +13,7 @@ from typing import Any
 import yaml
 
 from grader.checkoff import CheckoffError
+from grader.yamlfile import load_yaml
 
 RECORD = "checkoff.yaml"
 DEDUCTION_ID = "oral_checkoff"
@@ -30,7 +31,7 @@ def load_checkoff(out_dir: Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = load_yaml(path.read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as exc:
         raise CheckoffError(f"{path}: cannot read the recorded checkoff: {exc}") from exc
     return validate(doc, str(path))
@@ -169,7 +170,7 @@ def cli_record(args: argparse.Namespace) -> int:
     try:
         if args.file:
             try:
-                doc = yaml.safe_load(Path(args.file).read_text(encoding="utf-8"))
+                doc = load_yaml(Path(args.file).read_text(encoding="utf-8"))
             except (OSError, yaml.YAMLError) as exc:
                 raise CheckoffError(f"{args.file}: cannot read: {exc}") from exc
             record = validate(doc, args.file)

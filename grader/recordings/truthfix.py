@@ -25,6 +25,7 @@ import yaml
 
 from grader.recordings import RecordingError
 from grader.recordings.truth import COLORS, Truth, TruthFrame
+from grader.yamlfile import load_yaml
 
 SUFFIX = ".truth-fix.yaml"
 
@@ -115,7 +116,7 @@ def load_fix(path: Path) -> TruthFix:
     """
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        doc = load_yaml(path.read_text(encoding="utf-8")) or {}
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise RecordingError(f"{path}: cannot read the truth fix: {exc}") from exc
     if not isinstance(doc, dict):

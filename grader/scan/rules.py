@@ -11,6 +11,7 @@ import yaml
 from ast_grep_py import SgRoot
 
 from grader.scan import ScanError
+from grader.yamlfile import load_yaml
 
 SEVERITIES = ("banned", "review")
 DYNAMIC_KINDS = ("import", "code", "getattr")
@@ -258,7 +259,7 @@ def load_rules(path: Path | None = None) -> RuleSet:
     except OSError as exc:
         raise ScanError(f"cannot read scan rules {path}: {exc}") from exc
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         raise ScanError(f"scan rules {path} are not valid YAML: {exc}") from exc
     return parse_rules(data, str(path))
