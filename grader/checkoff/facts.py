@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -212,7 +213,9 @@ def extract_facts(sources: dict[str, str], graded_file: str | None = None) -> Fa
             continue
         facts.files.append(rel)
         parsed.append((rel, root, text.splitlines()))
-    all_text = "\n".join(sources[r] for r, _, _ in parsed)
+    # Each name's uses: ``\bname\b`` matches exactly the word runs equal to it, so one count
+    # of all word runs serves every function.
+    words = Counter(re.findall(r"\w+", "\n".join(sources[r] for r, _, _ in parsed)))
     funcs: list[tuple[SgNode, Function]] = []
     for rel, root, lines in parsed:
         for fn in root.find_all(kind="function_definition"):
@@ -225,7 +228,7 @@ def extract_facts(sources: dict[str, str], graded_file: str | None = None) -> Fa
             pnode = fn.field("parameters")
             if pnode is not None:
                 params = [c.text() for c in pnode.children() if c.is_named()]
-            uses = len(re.findall(rf"\b{re.escape(name)}\b", all_text))
+            uses = words[name]
             f = Function(name, _qualname(fn, name), rel, r.start.line + 1, r.end.line + 1,
                          _role(name), _is_stub(fn), uses > 1, params)
             funcs.append((fn, f))
