@@ -376,7 +376,8 @@ class Pipeline:
 
         The reference only ever scales the node's times down (a slow machine), which can only
         raise the lag score: a node with the full point on its raw times keeps it however fast
-        the reference is, so the reference is not timed for it (a second or more a grade).
+        the reference is, and one that timed nothing (it crashed, or did no work) gets nothing
+        however slow the machine is; the reference is timed for neither (seconds a grade).
         """
         spec = next((c for c in self.rubric.checks(self.opts.public_only) if c.id == "lag"), None)
         if spec is None:
@@ -386,6 +387,10 @@ class Pipeline:
         if fn is None or self.evidence is None:
             return True
         raw = fn(self._context(None), dict(spec.params))
+        if not raw.details.get("durations") or not raw.details.get("did_work"):
+            # Nothing timed, or nothing done: no scale earns a point.
+            self.reference_skipped = "no processing to time"
+            return False
         if raw.score < spec.points:
             return True
         self.reference_skipped = "full point on raw times"
@@ -600,6 +605,8 @@ class Pipeline:
                 "candidates": self.located.candidates,
             }
         meta["recordings"] = {n: self._recording_meta(n, r) for n, r in self.recordings.items()}
+        meta["reference"] = {"timed": self.reference_evidence is not None,
+                             "why_not": self.reference_skipped}
         if self.sampling is not None:
             meta["sampling"] = self.sampling.to_dict()
         if self.evidence is not None:

@@ -124,3 +124,21 @@ def test_lag_calibrates_on_a_slow_machine():
     res = check_lag(ctx, {})
     assert res.details["stretch"] == 3.0
     assert res.score == 1.0 and "scaled" in res.output
+
+
+def test_full_point_on_raw_times_survives_any_reference_speed():
+    """Why the reference is timed only when raw times miss the lag point: scaling only helps."""
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        base = float(rng.uniform(0.05, 2.5))
+        ctx = _timing_ctx(base)
+        for i, f in enumerate(ctx.run.recordings["timing:x"].frames):
+            f.seconds = base * float(rng.uniform(0.5, 1.5)) if i % 3 else base
+        raw = check_lag(ctx, {}).score
+        for ref_seconds in (0.01, 0.15, 0.4, 2.0):
+            ctx.timing_params["reference_nominal_seconds"] = 0.15
+            ctx.reference_timing = RecordingRun(
+                "timing:x", [frame_run(i, seconds=ref_seconds) for i in range(8)], 8)
+            scaled = check_lag(ctx, {}).score
+            assert scaled >= raw, (base, ref_seconds, raw, scaled)
+            ctx.reference_timing = None

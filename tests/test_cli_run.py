@@ -26,6 +26,8 @@ def test_unmodified_skeleton_scores_zero(setup):
     assert doc["extra_data"]["graded_file"] == "cylinder_node.py"
     assert len(doc["extra_data"]["submission_sha256"]) == 64
     assert "processed" in doc["output"]
+    # No work, no lag point however slow the machine: the reference is not timed for it.
+    assert doc["extra_data"]["reference"] == {"timed": False, "why_not": "no processing to time"}
 
 
 def test_reference_scores_full_marks_plus_bonus(setup):
@@ -38,6 +40,13 @@ def test_reference_scores_full_marks_plus_bonus(setup):
     assert not failed, failed
     assert doc["score"] == 16.0
     assert doc["extra_data"]["deductions"] == []
+    # The reference is timed only when the node's raw times miss the lag point.
+    ref, lag = doc["extra_data"]["reference"], next(t for t in doc["tests"] if "lag" in t["tags"])
+    if ref["timed"]:
+        assert ref["why_not"] is None and lag["extra_data"]["details"]["reference_durations"]
+    else:
+        assert ref["why_not"] == "full point on raw times"
+        assert "The reference was not timed" in lag["output"]
 
 
 # Two whole grades of one submission (about 80 s): slow, run in CI with -m slow.
