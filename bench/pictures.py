@@ -47,9 +47,10 @@ def frames(n: int, seed: int) -> list[tuple[FrameTruth, FrameRun]]:
 
 
 def _cloud(topic: str, xyz: np.ndarray) -> PublishedCloud:
+    # Contiguous, as decode_cloud gives a published cloud's points.
     n = len(xyz)
     return PublishedCloud(topic, OAKD_FRAME, 1, n, 16, 16 * n, 16 * n, [],
-                          Cloud(np.asarray(xyz, np.float32), None, 1, n, 0, OAKD_FRAME))
+                          Cloud(np.ascontiguousarray(xyz, np.float32), None, 1, n, 0, OAKD_FRAME))
 
 
 def main() -> None:

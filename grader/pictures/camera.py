@@ -1,4 +1,4 @@
-"""The camera behind a cloud: pinhole intrinsics fitted from the cloud, and its colour image."""
+"""The camera behind a cloud: pinhole intrinsics fitted from the cloud."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from grader.recordings.model import Cloud
 FIT_SAMPLES = 4000  # grid points used for the least-squares fit: plenty for four numbers
 MIN_FIT = 50  # fewer valid pixels than this and the grid tells nothing; treat as unorganized
 VIRTUAL_WIDTH, VIRTUAL_HEIGHT = 640, 360  # the view drawn for a cloud with no pixel grid
-NO_DEPTH = 0.55  # brightness kept by pixels with no depth, so holes in the depth image show
 
 
 @dataclass(frozen=True)
@@ -125,59 +124,3 @@ def _virtual(xyz: np.ndarray) -> Camera:
 def step_for(cam: Camera, max_width: int) -> int:
     """The slicing step that brings the camera's image to at most ``max_width`` pixels wide."""
     return max(1, -(-cam.width // max(1, max_width)))
-
-
-def colour_image(cloud: Cloud, cam: Camera, step: int) -> np.ndarray:
-    """The camera's view as an (H, W, 3) uint8 image, downscaled by slicing every ``step``.
-
-    Organized clouds give their colours directly (pixels without depth dimmed); other clouds
-    are splatted through the virtual camera, nearest point on top. Clouds without colour are
-    shaded by depth.
-
-    Args:
-        cloud: The decoded cloud.
-        cam: Its camera (:func:`fit_camera`), at full size.
-        step: The downscale step (:func:`step_for`).
-
-    Returns:
-        The image, C-contiguous.
-    """
-    small = cam.scaled(step)
-    xyz = np.asarray(cloud.xyz).reshape(-1, 3)
-    if cam.organized:
-        grid = xyz.reshape(cloud.height, cloud.width, 3)[::step, ::step]
-        depth = grid[..., 2]
-        if cloud.rgb is not None:
-            rgb = np.ascontiguousarray(cloud.rgb, np.uint8).reshape(cloud.height, cloud.width, 3)
-            # Each pixel's three bytes as one item: slicing copies whole pixels, 3x faster. Always
-            # a copy (step 1 included): the overlays draw on it, never on the cloud.
-            img = rgb.view("V3")[::step, ::step].copy().view(np.uint8)
-            img = img.reshape(depth.shape[0], depth.shape[1], 3)
-        else:
-            img = _shade(depth)
-        with np.errstate(invalid="ignore"):
-            hole = ~((depth > 0) & (depth < np.inf))  # NaN compares false: no depth
-        if hole.any():
-            k = np.uint16(round(NO_DEPTH * 256))
-            img[hole] = ((img[hole].astype(np.uint16) * k) >> 8).astype(np.uint8)
-        return np.ascontiguousarray(img)
-    img = np.full((small.height, small.width, 3), 24, np.uint8)
-    u, v, ok = small.project(xyz)
-    ui = np.round(np.where(ok, u, -1.0)).astype(np.int64)
-    vi = np.round(np.where(ok, v, -1.0)).astype(np.int64)
-    ok &= (ui >= 0) & (ui < small.width) & (vi >= 0) & (vi < small.height)
-    sel = np.flatnonzero(ok)
-    colours = np.asarray(cloud.rgb)[sel] if cloud.rgb is not None else _shade(xyz[sel, 2])
-    # 2x2 splats so a sparse cloud reads as surfaces; far first, so the nearest is written last.
-    offsets = ((0, 0), (1, 0), (0, 1), (1, 1))
-    uu = np.concatenate([np.minimum(ui[sel] + du, small.width - 1) for du, _ in offsets])
-    vv = np.concatenate([np.minimum(vi[sel] + dv, small.height - 1) for _, dv in offsets])
-    order = np.argsort(-np.tile(xyz[sel, 2], len(offsets)), kind="stable")
-    img[vv[order], uu[order]] = np.tile(colours, (len(offsets), 1))[order]
-    return img
-
-
-def _shade(depth: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        g = np.clip(255.0 - np.nan_to_num(depth, nan=10.0) * 60.0, 40, 230).astype(np.uint8)
-    return np.repeat(g[..., None], 3, axis=-1)

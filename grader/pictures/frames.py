@@ -21,6 +21,7 @@ from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
 from grader.pictures.camera import Camera, fit_camera
 from grader.pictures.encode import data_uri, jpeg
 from grader.pictures.overlay import Dots, Outline, Overlay, Tint, colour_of, draw
+from grader.pictures.view import NO_DEPTH, View
 
 MAX_CELLS = 4_000_000  # a dense occupancy array of the box's cells up to this size (4 MB)
 GRID = 0.04  # cell size for "is this truth point still in the student's stage": the check's grid
@@ -28,6 +29,8 @@ REMOVABLE = ("floor", "ceiling", "table")
 # Tints: washed white = removed as a plane; orange = a wall removed; amber = a plane left in.
 REMOVED, WALL_REMOVED, LEFT_IN = (255, 255, 255), (255, 110, 0), (255, 200, 0)
 CANDIDATE = (0, 255, 255)
+# Every tint and the holes' dimming share one alpha: the picture is then blended in one pass.
+ALPHA = 1.0 - NO_DEPTH
 PLANE_TINTS = {"floor": (90, 140, 255), "ceiling": (180, 120, 255), "table": (255, 170, 60),
                "wall": (150, 150, 150)}
 _CANDIDATES = re.compile(r"cand|clust|cylinder|stage3", re.IGNORECASE)
@@ -73,11 +76,18 @@ def encode(ft: FrameTruth, overlay: Overlay, cam: Camera | None = None,
 
     Returns:
         ``(data_uri, width, height, nbytes)``.
+
+    An overlay with a view (made by :func:`graded_overlay` or :func:`truth_overlay`) is drawn
+    on it, the points already sampled; ``cam`` and ``max_width`` then only apply without one.
     """
-    cam = cam or fit_camera(ft.cloud)
-    if not cam.organized and not overlay.note:
+    view = overlay.view
+    if view is None or view.cloud is not ft.cloud:
+        view = View.of(ft.cloud, cam or fit_camera(ft.cloud), max_width)
+        if overlay.tints:
+            raise ValueError("the overlay's tints were made on another frame")
+    if not view.cam.organized and not overlay.note:
         overlay.note = "not an organized cloud: drawn through a camera fitted to its points"
-    pic = draw(ft.cloud, cam, overlay, max_width)
+    pic = draw(view, overlay)
     data = jpeg(pic)
     return data_uri(data), pic.width, pic.height, len(data)
 
@@ -98,15 +108,15 @@ def truth_overlay(ft: FrameTruth, flags: list[str] | None = None, cam: Camera | 
     Returns:
         The overlay.
     """
-    ov = Overlay(reason="; ".join(flags or []))
+    view = View.of(ft.cloud, fit_camera(ft.cloud) if cam is None else cam, max_width)
+    ov = Overlay(view=view, reason="; ".join(flags or []))
     if ft.truth is None:
         ov.note = "no truth for this frame"
         return ov
     if ft.plane_index is not None:
-        idx = _sample(ft, fit_camera(ft.cloud) if cam is None else cam, max_width)
-        lab = ft.plane_index[idx]
+        lab = view.take(ft.plane_index)
         for k, pl in enumerate(ft.truth.planes):
-            ov.tints.append(Tint(idx[lab == k], PLANE_TINTS.get(pl.kind, (150, 150, 150)), 0.45))
+            ov.tints.append(Tint(lab == k, PLANE_TINTS.get(pl.kind, (150, 150, 150)), ALPHA))
     for cy in ft.truth.cylinders:
         ov.outlines.append(Outline(tuple(cy.center), tuple(cy.axis), cy.radius, cy.height,
                                    colour_of(cy.color),
@@ -139,15 +149,6 @@ def _box(details: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     return np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
 
 
-def _sample(ft: FrameTruth, cam: Camera, max_width: int) -> np.ndarray:
-    # Only the pixels the picture keeps are tested, so a 1280x720 frame costs a quarter.
-    n = len(ft.cloud.xyz)
-    if not cam.organized:
-        return np.arange(n)
-    step = max(1, -(-cam.width // max_width))
-    return np.arange(n).reshape(ft.cloud.height, ft.cloud.width)[::step, ::step].ravel()
-
-
 def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_topic: str | None,
                    candidate_topic: str | None, box: tuple[np.ndarray, np.ndarray],
                    cylinders: dict[str, Any] | None, why: list[str], max_width: int = WIDE
@@ -168,20 +169,24 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
     Returns:
         The overlay.
     """
-    ov = Overlay(reason=why[0] if why else "")
+    view = View.of(ft.cloud, cam, max_width)
+    ov = Overlay(view=view, reason=why[0] if why else "")
     truth = ft.truth
     stage = latest_cloud(fr, plane_topic) if fr is not None and plane_topic else None
     if truth is not None and ft.plane_index is not None and stage is not None:
-        idx, lab, xyz = _plane_pixels(ft, cam, max_width, box)
-        present = _occupied(stage.cloud.xyz, xyz, box)
-        removable = np.array([pl.kind in REMOVABLE for pl in truth.planes] + [False])[lab]
-        for mask, rgb in ((removable & ~present, REMOVED), (~removable & ~present, WALL_REMOVED),
-                          (removable & present, LEFT_IN)):
-            ov.tints.append(Tint(idx[mask], rgb, 0.5))
+        lab = view.take(ft.plane_index)
+        # Only the picture's points on a true plane inside the box are tested and tinted.
+        sel = np.flatnonzero(_in_box(view.cols, box) & (lab >= 0))
+        present = _occupied_cols(stage.cloud.xyz, [c[sel] for c in view.cols], box)
+        removable = np.array([pl.kind in REMOVABLE for pl in truth.planes], bool)[lab[sel]]
+        for which, rgb in ((removable & ~present, REMOVED), (~removable & ~present, WALL_REMOVED),
+                           (removable & present, LEFT_IN)):
+            ov.tints.append(Tint(sel[which], rgb, ALPHA))
     cand = latest_cloud(fr, candidate_topic) if fr is not None and candidate_topic else None
     if cand is not None:
-        pts = _finite(cand.cloud.xyz)
-        ov.dots.append(Dots(pts[:: max(1, len(pts) // 20000)], CANDIDATE))
+        # Thinned before the finite test: a dense stage costs no more than 20k points.
+        pts = np.asarray(cand.cloud.xyz).reshape(-1, 3)
+        ov.dots.append(Dots(_finite(pts[:: max(1, len(pts) // 20000)]), CANDIDATE))
     misses = set((cylinders or {}).get("misses") or [])
     if truth is not None:
         for i, cy in enumerate(truth.cylinders):
@@ -202,57 +207,63 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
     return ov
 
 
-def _plane_pixels(ft: FrameTruth, cam: Camera, max_width: int, box: tuple[np.ndarray, np.ndarray]
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The picture's pixels on a true plane inside the box: input indices, plane, points."""
+def _in_box(cols: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Which of the (3, P) points lie inside the box (NaN never does)."""
     lo, hi = (np.asarray(b, np.float32) for b in box)
-    c = ft.cloud
-    if cam.organized:
-        # Strided views of the grid, not a gather by index: the picture keeps every step-th pixel.
-        step = max(1, -(-cam.width // max_width))
-        grid = np.asarray(c.xyz).reshape(c.height, c.width, 3)[::step, ::step]
-        labs = np.asarray(ft.plane_index).reshape(c.height, c.width)[::step, ::step]
-        x, y, z = grid[..., 0], grid[..., 1], grid[..., 2]
-        with np.errstate(invalid="ignore"):
-            keep = ((labs >= 0) & (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
-                    & (z >= lo[2]) & (z <= hi[2]))
-        r, q = np.nonzero(keep)
-        return (r * step * c.width + q * step).astype(np.int64), labs[r, q], grid[r, q]
-    idx = _sample(ft, cam, max_width)
-    lab = np.asarray(ft.plane_index)[idx]
-    xyz = np.asarray(c.xyz)[idx]
+    keep = np.ones(cols.shape[1], bool)
     with np.errstate(invalid="ignore"):
-        keep = (lab >= 0) & np.all((xyz >= lo) & (xyz <= hi), axis=1)
-    return idx[keep], lab[keep], xyz[keep]
+        for i in range(3):
+            keep &= cols[i] >= lo[i]
+            keep &= cols[i] <= hi[i]
+    return keep
 
 
 def _occupied(stage_xyz: np.ndarray, xyz: np.ndarray, box: tuple[np.ndarray, np.ndarray]
               ) -> np.ndarray:
     """Whether each point's GRID cell holds a point of the student's stage (the check's cells).
 
-    The box bounds the cells, so a dense occupancy array replaces hashing and searching.
-
     Args:
         stage_xyz: The student's stage cloud.
-        xyz: Points inside ``box``.
+        xyz: (N, 3) points inside ``box``.
         box: ``(low corner, high corner)``.
 
     Returns:
         One flag per point.
     """
+    p = np.asarray(xyz, np.float32).reshape(-1, 3)
+    return _occupied_cols(stage_xyz, [p[:, i] for i in range(3)], box)
+
+
+def _occupied_cols(stage_xyz: np.ndarray, cols: list[np.ndarray],
+                   box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """:func:`_occupied` of points given as their x, y and z columns.
+
+    The box bounds the cells, so a dense occupancy array replaces hashing and searching.
+    """
     inv = np.float32(1.0 / GRID)
     base = np.floor(np.asarray(box[0], np.float32) * inv).astype(np.int64)
     size = np.maximum(np.floor(np.asarray(box[1], np.float32) * inv).astype(np.int64) - base + 1, 1)
     if float(np.prod(size.astype(np.float64))) > MAX_CELLS:
-        return _occupied_sparse(stage_xyz, xyz, inv)  # a box read off odd code: hash instead
+        # A box read off odd code: hash instead.
+        return _occupied_sparse(stage_xyz, np.stack(cols, axis=1), inv)
     occ = np.zeros(tuple(int(n) for n in size), bool)
     cells = np.floor(_finite(stage_xyz) * inv).astype(np.int64) - base
     ok = np.all((cells >= 0) & (cells < size), axis=1)
     occ[tuple(cells[ok].T)] = True
     # The points are inside the box, so their cells are in the array (floor is monotonic).
-    mine = np.floor(xyz * inv).astype(np.int32) - base.astype(np.int32)
-    flat = (mine[:, 0] * int(size[1]) + mine[:, 1]) * int(size[2]) + mine[:, 2]
-    return occ.ravel()[flat]
+    # Cell numbers stay below MAX_CELLS < 2**24, so float32 holds them exactly: the whole
+    # index is worked out in place, one integer conversion at the end.
+    flat = None
+    for i, c in enumerate(cols):
+        q = np.multiply(np.asarray(c, np.float32), inv)
+        np.floor(q, out=q)
+        q -= np.float32(base[i])
+        if flat is None:
+            flat = q
+        else:
+            flat *= np.float32(size[i])
+            flat += q
+    return occ.ravel()[flat.astype(np.int32)]
 
 
 def _occupied_sparse(stage_xyz: np.ndarray, xyz: np.ndarray, inv: np.float32) -> np.ndarray:
@@ -262,7 +273,11 @@ def _occupied_sparse(stage_xyz: np.ndarray, xyz: np.ndarray, inv: np.float32) ->
 
 def _finite(xyz: np.ndarray) -> np.ndarray:
     p = np.asarray(xyz).reshape(-1, 3)
-    return p[np.isfinite(p).all(axis=1)]
+    # The sum of a row is finite when all three are (an overflow past 3e38 counts as not):
+    # three column adds beat the (N, 3) all(axis=1), and a clean cloud is not copied.
+    with np.errstate(invalid="ignore", over="ignore"):
+        ok = np.isfinite(p[:, 0] + p[:, 1] + p[:, 2])
+    return p if ok.all() else p[ok]
 
 
 def _marker_axis(q: tuple[float, float, float, float]) -> tuple[float, float, float]:

@@ -2,34 +2,41 @@
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image, ImageDraw
 
-from grader.pictures.camera import Camera, colour_image, step_for
-from grader.recordings.model import Cloud
+from grader.pictures import text
+from grader.pictures.camera import Camera
+from grader.pictures.view import NO_DEPTH, View, project_inside
 
 # Named colours as the report's SVGs draw them, so a picture and a plot agree.
 NAMED = {"red": (214, 39, 40), "green": (44, 160, 44), "blue": (31, 119, 180),
          "pink": (227, 119, 194)}
 UNKNOWN = (200, 200, 200)
 RING = 16  # points per rim circle of a cylinder silhouette
+_ANGLES = np.linspace(0.0, 2 * math.pi, RING, endpoint=False)[:, None]
+_COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
+DIRECTIONS = 64  # support directions a silhouette's hull is read off (5.6 degrees apart)
+_TURN = np.linspace(0.0, 2 * math.pi, DIRECTIONS, endpoint=False)
+_DIRECTIONS = np.stack([np.cos(_TURN), np.sin(_TURN)])
 MIN_H, MAX_H = 0.02, 3.0  # a marker's height is clamped to this, so a 0 or 1e9 scale still draws
 
 
 @dataclass
 class Tint:
-    """Input points shown in a colour: ``index`` holds their positions in the input cloud.
+    """Points of a :class:`View` shown in a colour.
 
-    Indices rather than a mask, so a caller can test only the pixels the picture keeps.
+    ``points`` is a flag per view point (bool) or the view points' positions (integers):
+    the view's points, not the input cloud's, so every test behind a tint (plane
+    membership, box) runs on the pixels the picture keeps.
     """
 
-    index: np.ndarray
+    points: np.ndarray
     rgb: tuple[int, int, int]
-    alpha: float = 0.55
+    alpha: float = 0.5
 
 
 @dataclass
@@ -56,8 +63,12 @@ class Outline:
 
 @dataclass
 class Overlay:
-    """Everything drawn on one frame, bottom to top: tints, dots, outlines, then the reason."""
+    """Everything drawn on one frame, bottom to top: tints, dots, outlines, then the reason.
 
+    A pixel shows one tint, the last listed that covers it (tints are painted, not stacked).
+    """
+
+    view: View | None = None  # the points the tints' masks flag (None: no tints)
     tints: list[Tint] = field(default_factory=list)
     dots: list[Dots] = field(default_factory=list)
     outlines: list[Outline] = field(default_factory=list)
@@ -70,160 +81,149 @@ def colour_of(name: str | None) -> tuple[int, int, int]:
     return NAMED.get(name or "", UNKNOWN)
 
 
-@functools.lru_cache(maxsize=8)
-def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
-    # Pillow's own bundled font: the same glyphs on every machine, so the same bytes.
-    try:
-        return ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1 has only the bitmap font
-        return ImageFont.load_default()
-
-
-def draw(cloud: Cloud, cam: Camera, overlay: Overlay, max_width: int = 640) -> Image.Image:
+def draw(view: View, overlay: Overlay) -> Image.Image:
     """Draw a frame's picture.
 
     Args:
-        cloud: The input cloud.
-        cam: Its camera at full size (:func:`grader.pictures.camera.fit_camera`).
+        view: The frame at the picture's resolution (the one ``overlay.view`` was made on,
+            if it has tints).
         overlay: What to draw on it.
-        max_width: The picture's width limit; the image is downscaled by slicing.
 
     Returns:
         An RGB image.
     """
-    step = step_for(cam, max_width)
-    small = cam.scaled(step)
-    img = colour_image(cloud, cam, step)
-    for t in overlay.tints:
-        _tint(img, cloud, cam, small, step, t)
-    for d in overlay.dots:
-        _dots(img, small, d)
-    pic = Image.fromarray(img, "RGB")
+    pic = _paint(view, overlay)
+    small = view.small
     # A small cloud (the bundled 320x180) is enlarged by whole pixels, so lines and text are
     # drawn as crisply as on a full-resolution frame.
-    up = max(1, max_width // pic.width)
+    up = max(1, view.max_width // pic.width)
     if up > 1:
         pic = pic.resize((pic.width * up, pic.height * up), Image.Resampling.NEAREST)
         small = Camera(small.fx * up, small.fy * up, (small.cx + 0.5) * up - 0.5,
                        (small.cy + 0.5) * up - 0.5, pic.width, pic.height, small.organized)
-    font = _font(max(10, pic.width // 48))
+    size = max(10, pic.width // 48)
     labels = []
-    for o in overlay.outlines:
-        poly = silhouette(small, o)
+    pen = ImageDraw.Draw(pic)
+    ink = ImageDraw.Draw(pic, "RGBA")  # blends translucent colours into the RGB picture
+    for o, poly in zip(overlay.outlines, silhouettes(small, overlay.outlines)):
         if len(poly) < 3:
             continue
         xs = [p[0] for p in poly]
         ys = [p[1] for p in poly]
-        _outline(pic, poly, o, (min(xs), min(ys), max(xs), max(ys)))
+        _outline(pen, ink, poly, o)
         if o.label:
             # The truth is labelled above its outline, the student's markers below theirs.
             labels.append((min(xs), max(ys) if o.fill else min(ys), o))
-    pen = ImageDraw.Draw(pic)
+    h = text.height(size)
     for x, y, o in labels:
-        h = font.getbbox("Ag")[3]
-        tw = font.getlength(o.label)
+        label = text.one_line(o.label)
+        tw = text.width(label, size)
         x = max(1.0, min(x, pic.width - tw - 1))
         y = y + 2 if o.fill else y - h - 3
         y = max(1.0, min(y, pic.height - h - 1))
         # A dark chip under the label: as legible as a stroked outline at a quarter of the cost.
         pen.rectangle((x - 1, y, x + tw + 1, y + h + 1), fill=(0, 0, 0))
-        pen.text((x, y), o.label, fill=o.rgb, font=font)
-    for text, top in ((overlay.note, True), (overlay.reason, False)):
-        if text:
-            _band(pen, pic, text, font, top)
+        text.draw_text(pen, (x, y), label, o.rgb, size)
+    for line, top in ((overlay.note, True), (overlay.reason, False)):
+        if line:
+            _band(pen, pic, text.one_line(line), size, top)
     return pic
 
 
-def _outline(pic: Image.Image, poly: list[tuple[float, float]], o: Outline,
-             bbox: tuple[float, float, float, float]) -> None:
-    # Translucent ink is composited over the outline's own box only, not the whole picture.
-    pad = o.width + 3
-    x0, y0 = max(0, int(bbox[0]) - pad), max(0, int(bbox[1]) - pad)
-    x1, y1 = min(pic.width, int(bbox[2]) + pad + 1), min(pic.height, int(bbox[3]) + pad + 1)
-    if x1 <= x0 or y1 <= y0:
+def _paint(view: View, overlay: Overlay) -> Image.Image:
+    """The view's image with holes, tints and dots painted: each pixel gets one ink.
+
+    Each pixel's ink is a code (later tints and dots overwrite earlier ones). Opaque inks (the
+    dots) are few pixels, written into the array; translucent ones cover much of the picture
+    and are blended by Pillow in C, one blend and one 1-bit masked paste per alpha (a
+    per-pixel alpha paste costs three times more, NumPy's (N, 3) row gathers ten).
+    """
+    h, w = view.shape
+    img = view.image()
+    codes = np.zeros(h * w, np.uint8)
+    inks: list[tuple[tuple[int, int, int], float]] = []
+    spots: dict[int, np.ndarray] = {}  # where an opaque ink may be: its candidate pixels
+
+    def ink(rgb: tuple[int, int, int], alpha: float, at: np.ndarray) -> None:
+        inks.append((tuple(int(c) for c in rgb), min(1.0, max(0.0, float(alpha)))))
+        codes[at] = len(inks)
+        if inks[-1][1] >= 1.0:
+            spots[len(inks)] = at
+
+    holes = view.holes()
+    if holes is not None:
+        ink((0, 0, 0), 1.0 - NO_DEPTH, holes)  # dimmed: blended towards black
+    if overlay.tints and overlay.view is not view:
+        raise ValueError("an overlay's tints flag the points of its own view; draw it on that")
+    pix = view.pixels()
+    for t in overlay.tints[:200]:  # codes are bytes; an overlay never has nearly this many
+        at = _points(t.points, len(view))
+        if pix is not None:
+            at = pix[at]
+            at = at[at >= 0]
+        if at.dtype == bool and (t.alpha >= 1.0 or not at.any()):
+            at = np.flatnonzero(at)  # an opaque ink keeps its positions (see spots)
+        if len(at):
+            ink(t.rgb, t.alpha, at)
+    for d in overlay.dots[:20]:
+        xyz = np.asarray(d.xyz, np.float32).reshape(-1, 3)
+        if not len(xyz):
+            continue
+        ui, vi, _ = project_inside(*view.small.project(xyz), view.small)
+        # A dark rim under a bright centre keeps a dot visible on any background.
+        rim = np.concatenate([vi * w + np.minimum(ui + 1, w - 1),
+                              np.minimum(vi + 1, h - 1) * w + ui])
+        ink((0, 0, 0), 1.0, rim)
+        ink(d.rgb, 1.0, vi * w + ui)
+    flat = img.reshape(-1, 3)
+    for k, at in spots.items():
+        flat[at[codes[at] == k]] = inks[k - 1][0]  # the pixels no later ink took
+    pic = Image.fromarray(img, "RGB")
+    alphas = sorted({a for _, a in inks if 0.0 < a < 1.0})
+    if not alphas:
+        return pic
+    layer = Image.frombuffer("P", (w, h), codes, "raw", "P", 0, 1)
+    layer.putpalette([0, 0, 0] + [c for rgb, _ in inks for c in rgb])
+    colour = layer.convert("RGB")
+    byte = Image.frombuffer("L", (w, h), codes, "raw", "L", 0, 1)
+    for alpha in alphas:
+        lut = [0] + [255 if a == alpha else 0 for _, a in inks]
+        mask = byte.point(lut + [0] * (256 - len(lut)), "1")
+        pic.paste(Image.blend(pic, colour, alpha), (0, 0), mask)
+    return pic
+
+
+def _points(points: np.ndarray, n: int) -> np.ndarray:
+    """A tint's points checked against a view of ``n`` points: a mask, or positions."""
+    p = np.asarray(points).reshape(-1)
+    if p.dtype == bool:
+        if len(p) != n:
+            raise ValueError(f"a tint flags {len(p)} points, its view has {n}")
+        return p
+    p = p.astype(np.int64, copy=False)
+    if len(p) and (p.min() < 0 or p.max() >= n):
+        raise ValueError(f"a tint names points outside its view of {n}")
+    return p
+
+
+def _outline(pen: ImageDraw.ImageDraw, ink: ImageDraw.ImageDraw,
+             poly: list[tuple[float, float]], o: Outline) -> None:
+    if not o.fill:
+        # The truth: an opaque line on a dark rim.
+        pen.polygon(poly, outline=(0, 0, 0), width=o.width + 2)
+        pen.polygon(poly, outline=o.rgb, width=o.width)
         return
-    local = [(x - x0, y - y0) for x, y in poly]
-    layer = Image.new("RGBA", (x1 - x0, y1 - y0), (0, 0, 0, 0))
-    ink = ImageDraw.Draw(layer)
-    if o.fill:
-        ink.polygon(local, fill=(*o.rgb, 70), outline=(*o.rgb, 255), width=o.width)
-    else:
-        ink.polygon(local, outline=(0, 0, 0, 200), width=o.width + 2)
-        ink.polygon(local, outline=(*o.rgb, 255), width=o.width)
-    box = (x0, y0, x1, y1)
-    pic.paste(Image.alpha_composite(pic.crop(box).convert("RGBA"), layer).convert("RGB"), box)
+    # A marker: translucent fill blended straight into the picture by the RGBA pen.
+    ink.polygon(poly, fill=(*o.rgb, 70), outline=(*o.rgb, 255), width=o.width)
 
 
-def _band(pen: ImageDraw.ImageDraw, pic: Image.Image, text: str, font, top: bool) -> None:
+def _band(pen: ImageDraw.ImageDraw, pic: Image.Image, line: str, size: int, top: bool) -> None:
     pad = 3
-    h = font.getbbox("Ag")[3] + 2 * pad
+    h = text.height(size) + 2 * pad
     y0 = 0 if top else pic.height - h
     pen.rectangle((0, y0, pic.width, y0 + h), fill=(0, 0, 0))
-    pen.text((pad, y0 + pad), fit(text, font, pic.width - 2 * pad), fill=(255, 255, 255),
-             font=font)
-
-
-def fit(text: str, font, width: float) -> str:
-    """The text, cut with an ellipsis to fit ``width`` pixels in ``font``."""
-    if font.getlength(text) <= width:
-        return text
-    lo, hi = 0, len(text)  # the longest prefix that fits with its ellipsis, by bisection
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if font.getlength(text[:mid].rstrip() + "…") <= width:
-            lo = mid
-        else:
-            hi = mid - 1
-    return text[:lo].rstrip() + "…"
-
-
-def _tint(img: np.ndarray, cloud: Cloud, cam: Camera, small: Camera, step: int, t: Tint) -> None:
-    idx = np.asarray(t.index, np.int64).reshape(-1)
-    if not len(idx):
-        return
-    h, w = img.shape[:2]
-    if cam.organized:
-        row, col = np.divmod(idx, cloud.width)
-        flat = (row // step) * w + col // step
-    else:
-        u, v, ok = small.project(np.asarray(cloud.xyz)[idx])
-        ui, vi, _ = _inside(u, v, ok, small)
-        flat = vi * w + ui
-    if len(flat) * 8 < h * w:
-        # Few pixels: blend just those, in integer 1/256ths.
-        a = int(round(t.alpha * 256))
-        view = img.reshape(-1, 3)
-        px = view[flat].astype(np.uint16)
-        view[flat] = ((px * (256 - a) + np.asarray(t.rgb, np.uint16) * a) >> 8).astype(np.uint8)
-        return
-    # Many (the floor): Pillow blends and pastes under a mask in C, cheaper than NumPy's row
-    # gathers and (N, 3) broadcasts.
-    mask = np.zeros(h * w, np.uint8)
-    mask[flat] = 255
-    base = Image.fromarray(img, "RGB")
-    tinted = Image.blend(base, Image.new("RGB", base.size, tuple(t.rgb)), float(t.alpha))
-    base.paste(tinted, (0, 0), Image.fromarray(mask.reshape(h, w), "L"))
-    img[...] = np.asarray(base)
-
-
-def _inside(u: np.ndarray, v: np.ndarray, ok: np.ndarray, cam: Camera
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    ui = np.round(np.where(ok, u, -1.0)).astype(np.int64)
-    vi = np.round(np.where(ok, v, -1.0)).astype(np.int64)
-    ok = ok & (ui >= 0) & (ui < cam.width) & (vi >= 0) & (vi < cam.height)
-    return ui[ok], vi[ok], ok
-
-
-def _dots(img: np.ndarray, small: Camera, d: Dots) -> None:
-    xyz = np.asarray(d.xyz).reshape(-1, 3)
-    if not len(xyz):
-        return
-    u, v, ok = small.project(xyz)
-    ui, vi, _ = _inside(u, v, ok, small)
-    h, w = img.shape[:2]
-    # A dark rim under a bright centre keeps a dot visible on any background.
-    for du, dv, c in ((1, 0, (0, 0, 0)), (0, 1, (0, 0, 0)), (0, 0, d.rgb)):
-        img[np.minimum(vi + dv, h - 1), np.minimum(ui + du, w - 1)] = c
+    text.draw_text(pen, (pad, y0 + pad), text.fit(line, size, pic.width - 2 * pad),
+                   (255, 255, 255), size)
 
 
 def silhouette(cam: Camera, o: Outline) -> list[tuple[float, float]]:
@@ -236,46 +236,65 @@ def silhouette(cam: Camera, o: Outline) -> list[tuple[float, float]]:
     Returns:
         Polygon vertices in pixels (empty when the cylinder is behind the camera).
     """
-    a = np.asarray(o.axis, np.float64)
-    n = float(np.linalg.norm(a))
-    a = a / n if n > 1e-9 and math.isfinite(n) else np.array([0.0, 1.0, 0.0])
-    e1 = _cross(a, np.array([1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 0.0, 1.0]))
-    e1 /= math.sqrt(float(e1 @ e1))
-    e2 = _cross(a, e1)
-    th = np.linspace(0.0, 2 * math.pi, RING, endpoint=False)
-    rim = o.radius * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
-    half = 0.5 * min(max(float(o.height), MIN_H), MAX_H) * a
-    c = np.asarray(o.center, np.float64)
-    pts = np.vstack([c + half + rim, c - half + rim])
-    u, v, ok = cam.project(pts)
-    if not ok.all():
+    return silhouettes(cam, [o])[0]
+
+
+def silhouettes(cam: Camera, outlines: list[Outline]) -> list[list[tuple[float, float]]]:
+    """:func:`silhouette` of many cylinders at once (a frame's truth and markers together).
+
+    The hull is read off the support function: for each of ``DIRECTIONS`` directions, the rim
+    point furthest along it is a hull vertex, so one batched product and an argmax replace a
+    Python hull per cylinder. A vertex whose corner is sharper than the directions' spacing
+    can be skipped; the polygon then cuts a sliver of it.
+
+    Args:
+        cam: The (scaled) camera.
+        outlines: The cylinders.
+
+    Returns:
+        One polygon per outline (empty when it is behind the camera or not a number).
+    """
+    if not outlines:
         return []
-    return _hull(list(zip(u.tolist(), v.tolist())))
+    rows = []
+    for o in outlines:
+        try:
+            rows.append([*map(float, o.center), *map(float, o.axis), float(o.radius),
+                         float(o.height)])
+        except (TypeError, ValueError):
+            rows.append([math.nan] * 8)
+        if len(rows[-1]) != 8:
+            rows[-1] = [math.nan] * 8
+    p = np.array(rows, np.float64)
+    c, a, radius, height = p[:, :3], p[:, 3:6], p[:, 6], p[:, 7]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.sqrt((a * a).sum(axis=1))
+        good = (n > 1e-9) & np.isfinite(n)
+        a = np.where(good[:, None], a / np.where(good, n, 1.0)[:, None], [0.0, 1.0, 0.0])
+        ref = np.where((np.abs(a[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+        e1 = _cross(a, ref)
+        e1 /= np.sqrt((e1 * e1).sum(axis=1))[:, None]
+        e2 = _cross(a, e1)
+        rim = radius[:, None, None] * (_COS[None] * e1[:, None] + _SIN[None] * e2[:, None])
+        half = 0.5 * np.where(np.isfinite(height), np.clip(height, MIN_H, MAX_H), MIN_H)
+        ends = (c + a * half[:, None], c - a * half[:, None])
+        pts = np.concatenate([ends[0][:, None] + rim, ends[1][:, None] + rim], axis=1)
+        u, v, ok = cam.project(pts.reshape(-1, 3))
+        uv = np.stack([u, v], axis=-1).reshape(len(outlines), -1, 2)
+        best = np.argmax(uv @ _DIRECTIONS, axis=1)
+    ok = ok.reshape(len(outlines), -1).all(axis=1)
+    out = []
+    for i in range(len(outlines)):
+        if not ok[i]:
+            out.append([])
+            continue
+        xy = uv[i].tolist()
+        out.append([tuple(xy[j]) for j in dict.fromkeys(best[i].tolist())])
+    return out
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.cross's generality costs more than the six products of two 3-vectors.
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def _hull(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    # Andrew's monotone chain: 32 points, so plain Python is cheaper than importing scipy.
-    pts = sorted(set(points))
-    if len(pts) < 3:
-        return pts
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[tuple[float, float]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return lower[:-1] + upper[:-1]
+    # Row-wise cross products of (n, 3) arrays: np.cross's axis handling costs more than this.
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
