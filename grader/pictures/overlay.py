@@ -19,6 +19,7 @@ UNKNOWN = (200, 200, 200)
 RING = 16  # points per rim circle of a cylinder silhouette
 _ANGLES = np.linspace(0.0, 2 * math.pi, RING, endpoint=False)[:, None]
 _COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
+_PIXEL = np.dtype((np.void, 3))
 DIRECTIONS = 64  # support directions a silhouette's hull is read off (5.6 degrees apart)
 _TURN = np.linspace(0.0, 2 * math.pi, DIRECTIONS, endpoint=False)
 _DIRECTIONS = np.stack([np.cos(_TURN), np.sin(_TURN)])
@@ -140,9 +141,15 @@ def _paint(view: View, overlay: Overlay) -> Image.Image:
     """
     h, w = view.shape
     img = view.image()
-    codes = np.zeros(h * w, np.uint8)
     inks: list[tuple[tuple[int, int, int], float]] = []
     spots: dict[int, np.ndarray] = {}  # where an opaque ink may be: its candidate pixels
+    holes = view.holes()
+    if holes is not None:
+        # The holes' flags are the first ink's codes (a new array: the view keeps none).
+        codes = holes.view(np.uint8)
+        inks.append(((0, 0, 0), 1.0 - NO_DEPTH))  # dimmed: blended towards black
+    else:
+        codes = np.zeros(h * w, np.uint8)
 
     def ink(rgb: tuple[int, int, int], alpha: float, at: np.ndarray) -> None:
         inks.append((tuple(int(c) for c in rgb), min(1.0, max(0.0, float(alpha)))))
@@ -150,9 +157,6 @@ def _paint(view: View, overlay: Overlay) -> Image.Image:
         if inks[-1][1] >= 1.0:
             spots[len(inks)] = at
 
-    holes = view.holes()
-    if holes is not None:
-        ink((0, 0, 0), 1.0 - NO_DEPTH, holes)  # dimmed: blended towards black
     if overlay.tints and overlay.view is not view:
         raise ValueError("an overlay's tints flag the points of its own view; draw it on that")
     pix = view.pixels()
@@ -175,9 +179,11 @@ def _paint(view: View, overlay: Overlay) -> Image.Image:
                               np.minimum(vi + 1, h - 1) * w + ui])
         ink((0, 0, 0), 1.0, rim)
         ink(d.rgb, 1.0, vi * w + ui)
-    flat = img.reshape(-1, 3)
+    # Each pixel's three bytes as one item: scattering whole pixels beats (N, 3) rows.
+    pixels = img.reshape(-1).view(_PIXEL)
     for k, at in spots.items():
-        flat[at[codes[at] == k]] = inks[k - 1][0]  # the pixels no later ink took
+        rgb = np.array(inks[k - 1][0], np.uint8).view(_PIXEL)[0]
+        pixels[at[codes[at] == k]] = rgb  # the pixels no later ink took
     pic = Image.fromarray(img, "RGB")
     alphas = sorted({a for _, a in inks if 0.0 < a < 1.0})
     if not alphas:

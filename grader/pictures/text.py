@@ -118,8 +118,12 @@ def _rendered(text: str, size: int) -> tuple[Image.Image, int, int]:
                        + [np.zeros((rows, max(c.shape[1] for c, *_ in glyphs)), np.uint8)])
     x = pad
     for c, left, adv in glyphs:
-        if left or c.shape[1] > left + adv:
-            region = canvas[:, x - left:x - left + c.shape[1]]
-            np.maximum(region, c, out=region)
+        # Spills are laid over their neighbours as FreeType's renderer does ("over": a + b - ab).
+        for lo, hi in ((0, left), (left + adv, c.shape[1])):
+            if hi > lo:
+                region = canvas[:, x - left + lo:x - left + hi]
+                src = c[:, lo:hi].astype(np.uint32)
+                tmp = region.astype(np.uint32) * (255 - src) + 128
+                region[...] = src + (((tmp >> 8) + tmp) >> 8)
         x += adv
     return Image.fromarray(canvas, "L"), -pad, top

@@ -11,6 +11,7 @@ from grader.recordings.model import Cloud
 
 NO_DEPTH = 0.5  # brightness kept by pixels with no depth, so holes in the depth image show
 BACKGROUND = 24  # grey of a virtual camera's pixels that no point lands on
+BAND = 16  # picture rows sampled together (a band of a 1280-wide cloud is ~250 kB, in cache)
 
 
 @dataclass
@@ -52,9 +53,14 @@ class View:
         xyz = np.asarray(cloud.xyz, np.float32).reshape(-1, 3)
         if cam.organized:
             grid = xyz.reshape(cloud.height, cloud.width, 3)
-            cols = np.empty((3, small.height * small.width), np.float32)
-            for i in range(3):
-                cols[i].reshape(small.height, small.width)[...] = grid[::step, ::step, i]
+            cols = np.empty((3, small.height, small.width), np.float32)
+            # A band of rows at a time, so the three column copies read it from cache, not
+            # the 11 MB cloud from memory three times.
+            for y in range(0, small.height, BAND):
+                band = grid[y * step:(y + BAND) * step:step, ::step]
+                for i in range(3):
+                    cols[i, y:y + BAND] = band[..., i]
+            cols = cols.reshape(3, -1)
         else:
             cols = np.ascontiguousarray(xyz.T)
         return cls(cloud, cam, step, small, cols, max_width)
