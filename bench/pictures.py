@@ -1,4 +1,9 @@
-"""Measure the cost of a frame's picture (overlay, draw, JPEG) on 1280x720 organized clouds."""
+"""Measure the cost of a frame's picture (overlay, draw, JPEG) on 1280x720 organized clouds.
+
+Each kind the grader makes is timed alone (a wide picture of a frame that lost points, a
+thumbnail, a truth-review picture), then ``run_pictures`` as the report calls it; CPU ms are
+checked against the 30 ms budget.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +14,30 @@ import time
 
 import numpy as np
 
-from grader.evidence import FrameRun, FrameTruth, MarkerData, PublishedCloud
+from grader.evidence import (
+    FrameRun,
+    FrameTruth,
+    MarkerData,
+    PublishedCloud,
+    RecordingRun,
+    RecordingTruth,
+    RunEvidence,
+)
 from grader.pictures.camera import fit_camera
-from grader.pictures.frames import THUMB, WIDE, encode, graded_overlay, truth_overlay
+from grader.pictures.frames import (
+    THUMB,
+    WIDE,
+    encode,
+    graded_overlay,
+    run_pictures,
+    truth_overlay,
+)
 from grader.recordings.labels import label_points
 from grader.recordings.model import OAKD_FRAME, Cloud
 from grader.recordings.scenes import build_scene, poses, render
 
 BOX = (np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0]))
+BUDGET_MS = 30.0  # issue 10: a picture costs at most this much CPU a frame to make
 
 
 def frames(n: int, seed: int) -> list[tuple[FrameTruth, FrameRun]]:
@@ -53,11 +74,39 @@ def _cloud(topic: str, xyz: np.ndarray) -> PublishedCloud:
                           Cloud(np.ascontiguousarray(xyz, np.float32), None, 1, n, 0, OAKD_FRAME))
 
 
+def grade_inputs(data: list[tuple[FrameTruth, FrameRun]]
+                 ) -> tuple[dict, RunEvidence, dict[str, RecordingTruth]]:
+    """What the report hands :func:`run_pictures`: results whose checks lost points on every
+    other frame (those get a wide picture, the rest thumbnails), the run and the recording."""
+    lost = [{"frame": ft.index, "misses": [0],
+             "truth": [{"color": c.color, "x": float(c.center[0]), "z": float(c.center[2])}
+                       for c in ft.truth.cylinders]}
+            for ft, _ in data[::2]]
+    results = {"tests": [
+        {"name": "Cylinders", "score": 5.0, "max_score": 10.0,
+         "extra_data": {"check": "cylinder_f1", "details": {"recordings": {"bench": {
+             "frames": lost}}}}},
+        {"name": "Planes", "score": 10.0, "max_score": 10.0,
+         "extra_data": {"check": "plane_removal", "details": {"recordings": {"bench": {
+             "topic": "pipeline/stage1_no_planes"}}}}},
+        {"name": "Box", "score": 5.0, "max_score": 5.0,
+         "extra_data": {"check": "box_filter", "details": {"box": {
+             "min": BOX[0].tolist(), "max": BOX[1].tolist()}}}},
+    ]}
+    evidence = RunEvidence(imported=True, constructed=True,
+                           recordings={"bench": RecordingRun("bench", [fr for _, fr in data],
+                                                             len(data))})
+    truths = {"bench": RecordingTruth("bench", "", [ft for ft, _ in data], True)}
+    return results, evidence, truths
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--frames", type=int, default=6)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=20261212)
+    ap.add_argument("--budget", type=float, default=BUDGET_MS,
+                    help="CPU ms a picture may cost (the issue's 30)")
     args = ap.parse_args()
     data = frames(args.frames, args.seed)
     cam = fit_camera(data[0][0].cloud)
@@ -79,16 +128,36 @@ def main() -> None:
                 times.append(time.perf_counter() - t0)
                 cpu.append(time.process_time() - c0)
                 sizes.append(n)
-        # CPU time beside wall time: on a shared machine the wall clock also counts waiting.
-        out[label] = {"ms_per_frame_median": round(float(np.median(times)) * 1000, 1),
-                      "ms_per_frame_max": round(float(np.max(times)) * 1000, 1),
-                      "cpu_ms_per_frame_median": round(float(np.median(cpu)) * 1000, 1),
-                      "picture": f"{w}x{h}", "kB_median": round(float(np.median(sizes)) / 1024, 1)}
+        out[label] = _row(times, cpu, sizes, f"{w}x{h}")
+    # The whole of what a report's Frames section costs: run_pictures as render calls it
+    # (faults read off results, topics found, camera fitted, every frame pictured).
+    results, evidence, truths = grade_inputs(data)
+    times, cpu = [], []
+    for _ in range(args.repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        pics = run_pictures(results, evidence, truths)
+        times.append((time.perf_counter() - t0) / len(data))
+        cpu.append((time.process_time() - c0) / len(data))
+    rows = pics["lost"] + pics["rest"]
+    out["run_pictures"] = _row(times, cpu, [p["bytes"] for p in rows],
+                               f"{len(pics['lost'])} wide + {len(pics['rest'])} thumbnails")
     t0 = time.perf_counter()
     for ft, _ in data:
         fit_camera(ft.cloud)
     out["fit_camera_ms"] = round((time.perf_counter() - t0) / len(data) * 1000, 1)
+    out["budget_cpu_ms"] = args.budget
+    out["over_budget"] = [k for k in ("graded_wide", "graded_thumb", "truth_review", "run_pictures")
+                          if out[k]["cpu_ms_per_frame_median"] > args.budget]
     print(json.dumps(out, indent=1))
+
+
+def _row(times: list[float], cpu: list[float], sizes: list[int], picture: str) -> dict:
+    # CPU time beside wall time: on a shared machine the wall clock also counts waiting.
+    return {"ms_per_frame_median": round(float(np.median(times)) * 1000, 1),
+            "ms_per_frame_max": round(float(np.max(times)) * 1000, 1),
+            "cpu_ms_per_frame_median": round(float(np.median(cpu)) * 1000, 1),
+            "cpu_ms_per_frame_max": round(float(np.max(cpu)) * 1000, 1),
+            "picture": picture, "kB_median": round(float(np.median(sizes)) / 1024, 1)}
 
 
 if __name__ == "__main__":

@@ -246,24 +246,40 @@ def _occupied_cols(stage_xyz: np.ndarray, cols: list[np.ndarray],
     if float(np.prod(size.astype(np.float64))) > MAX_CELLS:
         # A box read off odd code: hash instead.
         return _occupied_sparse(stage_xyz, np.stack(cols, axis=1), inv)
-    occ = np.zeros(tuple(int(n) for n in size), bool)
-    cells = np.floor(_finite(stage_xyz) * inv).astype(np.int64) - base
-    ok = np.all((cells >= 0) & (cells < size), axis=1)
-    occ[tuple(cells[ok].T)] = True
+    occ = np.zeros(int(np.prod(size)), bool)
+    stage = np.asarray(stage_xyz, np.float32).reshape(-1, 3)
+    # A stage of 300k points (a node that never voxelized) costs ms, not tens of them: the
+    # cells are worked out column by column in place, the box test on the way.
+    flat, ok = _cells([stage[:, i] for i in range(3)], inv, base, size, test=True)
+    occ[flat[ok].astype(np.int32)] = True
     # The points are inside the box, so their cells are in the array (floor is monotonic).
-    # Cell numbers stay below MAX_CELLS < 2**24, so float32 holds them exactly: the whole
-    # index is worked out in place, one integer conversion at the end.
+    flat, _ = _cells(cols, inv, base, size, test=False)
+    return occ[flat.astype(np.int32)]
+
+
+def _cells(cols: list[np.ndarray], inv: np.float32, base: np.ndarray, size: np.ndarray, *,
+           test: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Flat cell numbers in the box's dense array, and (``test``) which points are in it.
+
+    Cell numbers stay below MAX_CELLS < 2**24, so float32 holds them exactly; NaN and points
+    outside the box fail the test (their numbers are then meaningless).
+    """
     flat = None
-    for i, c in enumerate(cols):
-        q = np.multiply(np.asarray(c, np.float32), inv)
-        np.floor(q, out=q)
-        q -= np.float32(base[i])
-        if flat is None:
-            flat = q
-        else:
-            flat *= np.float32(size[i])
-            flat += q
-    return occ.ravel()[flat.astype(np.int32)]
+    ok = np.ones(len(cols[0]), bool) if test else None
+    with np.errstate(invalid="ignore", over="ignore"):
+        for i, c in enumerate(cols):
+            q = np.multiply(np.asarray(c, np.float32), inv)
+            np.floor(q, out=q)
+            q -= np.float32(base[i])
+            if ok is not None:
+                ok &= q >= 0
+                ok &= q < np.float32(size[i])
+            if flat is None:
+                flat = q
+            else:
+                flat *= np.float32(size[i])
+                flat += q
+    return flat, ok
 
 
 def _occupied_sparse(stage_xyz: np.ndarray, xyz: np.ndarray, inv: np.float32) -> np.ndarray:
