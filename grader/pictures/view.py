@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grader.pictures.camera import Camera, step_for
+from grader.pictures.camera import Camera, fit_camera, step_for
 from grader.recordings.model import Cloud
 
 NO_DEPTH = 0.5  # brightness kept by pixels with no depth, so holes in the depth image show
@@ -48,6 +48,8 @@ class View:
         Returns:
             The view.
         """
+        if cam.organized and (cam.width, cam.height) != (cloud.width, cloud.height):
+            cam = fit_camera(cloud)  # a frame of another size than the one fitted
         step = step_for(cam, max_width) if cam.organized else 1
         small = cam.scaled(step)
         xyz = np.asarray(cloud.xyz, np.float32).reshape(-1, 3)
@@ -79,10 +81,6 @@ class View:
         """The picture's ``(height, width)`` in pixels."""
         return self.small.height, self.small.width
 
-    def matches(self, cloud: Cloud, cam: Camera, max_width: int) -> bool:
-        """Whether this view is the one :meth:`of` would make for these arguments."""
-        return self.cloud is cloud and self.cam == cam and self.max_width == max_width
-
     def take(self, values: np.ndarray) -> np.ndarray:
         """A per-input-point array (e.g. truth labels) sampled like the view's points.
 
@@ -98,15 +96,6 @@ class View:
         c = self.cloud
         return _every(v.reshape(c.height, c.width, *v.shape[1:]), self.step).reshape(
             -1, *v.shape[1:])
-
-    @property
-    def index(self) -> np.ndarray:
-        """Each view point's row in the input cloud."""
-        c = self.cloud
-        if not self.cam.organized:
-            return np.arange(len(self))
-        rows = np.arange(0, c.height, self.step, dtype=np.int64)[:, None] * c.width
-        return (rows + np.arange(0, c.width, self.step, dtype=np.int64)).ravel()
 
     def pixels(self) -> np.ndarray | None:
         """The flat pixel each view point lands on (-1 off the picture); None when point i is
