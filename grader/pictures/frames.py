@@ -178,7 +178,11 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
         # Only the picture's points on a true plane inside the box are tested and tinted.
         sel = np.flatnonzero(_in_box(view.cols, box) & (lab >= 0))
         present = _occupied_cols(stage.cloud.xyz, [c[sel] for c in view.cols], box)
-        removable = np.array([pl.kind in REMOVABLE for pl in truth.planes], bool)[lab[sel]]
+        on = lab[sel]
+        removable = np.zeros(len(sel), bool)
+        for k, pl in enumerate(truth.planes):
+            if pl.kind in REMOVABLE:
+                removable |= on == k  # a few planes: comparisons beat a gather by int16
         for which, rgb in ((removable & ~present, REMOVED), (~removable & ~present, WALL_REMOVED),
                            (removable & present, LEFT_IN)):
             ov.tints.append(Tint(sel[which], rgb, ALPHA))
