@@ -15,7 +15,7 @@ import yaml
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
 from grader.checkoff.hueband import contains, describe
-from grader.checks.common import finite_rows, in_box
+from grader.checks.common import input_box
 
 QUOTE = 72  # characters of a code line quoted in a question
 PIPELINE_ROLES = ("box", "voxel", "normals", "plane", "cluster", "cylinder", "hsv", "classify")
@@ -357,24 +357,28 @@ def _mean_hsv(rgb: np.ndarray) -> tuple[list[float], float, float, float]:
 
 def cylinder_colors(truths: dict[str, Any], limit: int = 8) -> list[dict[str, Any]]:
     """Mean colour and HSV of each truth cylinder's points (first frame it is best seen in)."""
-    best: dict[tuple[str, str], dict[str, Any]] = {}
+    # Counts first, colours after for the frames that win: a colour per win costs a gather.
+    best: dict[tuple[str, str], tuple[int, Any, int]] = {}
     for name, rt in (truths or {}).items():
         for ft in rt.frames:
             if ft.truth is None or ft.cylinder_index is None or ft.cloud.rgb is None:
                 continue
             ci = np.asarray(ft.cylinder_index)
             for j, cyl in enumerate(ft.truth.cylinders):
-                sel = ci == j
-                n = int(sel.sum())
+                n = int(np.count_nonzero(ci == j))
                 if n < 20:
                     continue
                 key = (name, cyl.color)
-                if key in best and best[key]["points"] >= n:
+                if key in best and best[key][0] >= n:
                     continue
-                rgb, h, s, v = _mean_hsv(np.asarray(ft.cloud.rgb)[sel])
-                best[key] = {"recording": name, "frame": ft.index, "color": cyl.color,
-                             "rgb": rgb, "h": h, "s": s, "v": v, "points": n}
-    return list(best.values())[:limit]
+                best[key] = (n, ft, j)
+    out = []
+    for (name, color), (n, ft, j) in list(best.items())[:limit]:
+        sel = np.asarray(ft.cylinder_index) == j
+        rgb, h, s, v = _mean_hsv(np.asarray(ft.cloud.rgb)[sel])
+        out.append({"recording": name, "frame": ft.index, "color": color,
+                    "rgb": rgb, "h": h, "s": s, "v": v, "points": n})
+    return out
 
 
 def inlier_ratios(truths: dict[str, Any], box: tuple[list[float], list[float]] | None
@@ -387,9 +391,8 @@ def inlier_ratios(truths: dict[str, Any], box: tuple[list[float], list[float]] |
         for ft in rt.frames[:5]:
             if ft.truth is None or ft.plane_index is None or ft.cylinder_index is None:
                 continue
-            xyz = np.asarray(ft.cloud.xyz)
-            inb = finite_rows(xyz) & in_box(xyz, lo, hi)
-            n = int(inb.sum())
+            inb = input_box(ft, lo, hi).rows  # the checks' (cached) rows inside the box
+            n = len(inb)
             if n == 0:
                 continue
             pi, ci = np.asarray(ft.plane_index)[inb], np.asarray(ft.cylinder_index)[inb]
