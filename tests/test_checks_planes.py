@@ -393,3 +393,34 @@ def test_rendered_wall_scene_right_and_wrong_ransac() -> None:
     res = plane_removal(context(fts, wrong), PARAMS)
     assert res.score == 0.0
     assert "removed the wall instead of the floor" in res.output
+
+
+def test_truth_cells_and_the_box_copy_shortcut_agree_with_the_set_tests(tmp_path) -> None:
+    """Stored truth cells read back equal; the box's own rows are judged as the sets judge them."""
+    from grader.checks import planes as P
+    from grader.checks.common import input_box, input_match
+    from grader.recordings.derivedcache import FrameStore
+
+    params = {**P.DEFAULTS, **PARAMS}
+    for seed, table in ((0, False), (1, True)):
+        plain = scene(seed=seed, table=table)
+        want = P.truth_cells(plain, params)
+        for _ in range(2):  # made and stored, then read back
+            ft = scene(seed=seed, table=table)
+            ft.store = FrameStore(tmp_path / f"d{seed}", 0)
+            got = P.truth_cells(ft, params)
+            for a, b in ((got.removable, want.removable), (got.cylinders, want.cylinders),
+                         (got.walls, want.walls)):
+                assert a.keys() == b.keys()
+                assert all(np.array_equal(a[k], b[k]) for k in a)
+        # The box stage published as the box's rows: the shortcut's outcome is the measured one.
+        box = input_box(plain, *P.box_of(params))
+        pc = published("pipeline/stage0_box", box.xyz)
+        input_match(plain, pc, box)
+        fr = frame_run(plain, [pc])
+        short = P.judge_frame(plain, fr, None, "pipeline/stage0_box", want, params)
+        measured = P.FrameOutcome(plain.index, True)
+        _, _, pi, ci, pcells = P._published(plain, pc, params)
+        P._measure(measured, want, pi, ci, pcells, params)
+        assert (short.removed, short.kept, short.wall_kept, short.per_plane) == (
+            measured.removed, measured.kept, measured.wall_kept, measured.per_plane)

@@ -192,8 +192,40 @@ def _cached_labels(ft: FrameTruth, params: dict[str, Any]) -> bool:
     )
 
 
+_CELL_PARAMS = ("grid", "plane_margin", "min_cells", "plane_tol", "cylinder_tol", "noise_per_z2")
+
+
 def truth_cells(ft: FrameTruth, params: dict[str, Any]) -> FrameTruthCells:
-    """Cells of the input frame's truth planes and cylinders inside the box."""
+    """Cells of the input frame's truth planes and cylinders inside the box.
+
+    Kept in the frame's derived store (they depend on the frame, its truth and the settings
+    only), so the next grade of the recording reads them back.
+    """
+    assert ft.truth is not None
+    if ft.store is None:
+        return _truth_cells(ft, params)
+    lo, hi = box_of(params)
+    name = store_key("truthcells", __file__, *lo, *hi, *(float(params[k]) for k in _CELL_PARAMS))
+    table, body = ft.store.get(f"{name}.table"), ft.store.get(f"{name}.body")
+    kinds = {k: pl.kind for k, pl in enumerate(ft.truth.planes)}
+    if table is not None and body is not None and table.ndim == 2 and table.shape[1] == 3 \
+            and int(table[:, 2].sum()) == len(body):
+        parts: tuple[dict[int, np.ndarray], ...] = ({}, {}, {})
+        at = 0
+        for part, key, n in table.tolist():
+            parts[part][key] = body[at:at + n]
+            at += n
+        return FrameTruthCells(*parts, kinds)
+    got = _truth_cells(ft, params)
+    groups = (got.removable, got.cylinders, got.walls)
+    rows = [[i, k, len(v)] for i, g in enumerate(groups) for k, v in g.items()]
+    arrays = [v for g in groups for v in g.values()]
+    ft.store.put(f"{name}.body", np.concatenate(arrays) if arrays else np.zeros(0, np.int64))
+    ft.store.put(f"{name}.table", np.array(rows, dtype=np.int64).reshape(-1, 3))
+    return got
+
+
+def _truth_cells(ft: FrameTruth, params: dict[str, Any]) -> FrameTruthCells:
     assert ft.truth is not None
     box = input_box(ft, *box_of(params))
     pi, ci = _box_labels(ft, params)
