@@ -106,6 +106,9 @@ class RecordingRun:
     frames: list[FrameRun] = field(default_factory=list)
     frames_total: int = 0  # frames the recording has; len(frames) may be fewer (time-out)
     stopped: StudentError | None = None  # why the run stopped early, if it did
+    # Positions not run because the time budget ran out (a frame cut mid-callback too): the
+    # grader's sample was too big, so they are not judged rather than charged.
+    cut: list[int] = field(default_factory=list)
 
 
 @dataclass

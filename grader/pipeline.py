@@ -16,7 +16,7 @@ from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
-from grader.sampling import BUDGET_SHARE, TIMING_SHARE
+from grader.sampling import BUDGET_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import SETUP_NOTES, frame_files
 
 if TYPE_CHECKING:
@@ -149,6 +149,8 @@ class Pipeline:
         self.notes: list[str] = []
         self.checks: list[CheckResult] = []
         self.sampling: SamplePlan | None = None
+        # Per recording, positions fed but not run because the time budget ran out.
+        self.budget_cut: dict[str, list[int]] = {}
         # The ROS engine both the student and the reference run on (timing compares like with like).
         self.engine = getattr(opts, "engine", None) or getattr(self.rubric, "engine", "standin")
         self.ros_distro = str(getattr(self.rubric, "ros", "humble"))
@@ -321,15 +323,18 @@ class Pipeline:
         )
 
     def run_student(self, timing_dir: Path | None) -> None:
-        """Run the node: the timing frames first, then the recordings (a sample if too slow).
+        """Run the node: the timing frames, the probes, then the recordings (a sample if slow).
 
         The timing run measures the node's speed; from it :func:`grader.sampling.plan_sample`
         decides whether every frame of the recordings fits in what is left of the
-        submission's budget, or which even sample does.
+        submission's budget, or which even sample does. The probes (method calls on test
+        points) run in a job of their own before the recordings, so a node too slow for its
+        frames still has every method graded; each recording gets its share of the time left,
+        so one that runs slower than planned cannot take the frames of the next.
         """
         import dataclasses
 
-        from grader.sampling import plan_sample
+        from grader.sampling import plan_sample, task_deadlines
         from grader.sandbox.runner import run_job
 
         t0 = time.monotonic()
@@ -343,11 +348,21 @@ class Pipeline:
                 limits, submission_seconds=TIMING_SHARE * limits.submission_seconds)
             timing_ev = run_job(self._job(tasks, [], capped), progress=self.progress.frame)
         rec_tasks = self._frame_tasks(None)
+        probes = self.probes()
         if timing_ev is not None and not (timing_ev.imported and timing_ev.constructed):
             # Import and construction would fail the same way again (and a hang twice).
-            self.evidence = _never_started(timing_ev, rec_tasks, self.probes())
+            self.evidence = _never_started(timing_ev, rec_tasks, probes)
             self._timed("student", t0)
             return
+        probe_ev = None
+        if probes:
+            self.progress.step("run", f"{self.located.graded_file}: its methods on test points")
+            # A fresh node, as the recordings get: a method that keeps state cannot carry what
+            # a probe left into the frames. Capped, so a hanging method leaves the frames time.
+            capped = dataclasses.replace(limits, submission_seconds=max(
+                1.0, min(PROBE_SHARE * limits.submission_seconds,
+                         limits.submission_seconds - (time.monotonic() - t0))))
+            probe_ev = run_job(self._job([], probes, capped), progress=self.progress.frame)
         left = limits.submission_seconds - (time.monotonic() - t0)
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
         if timing_rec is not None and timing_rec.frames:
@@ -360,14 +375,24 @@ class Pipeline:
             timing_points = max(1, _points(timing_dir))
             scale = {t.name: max(1.0, _points(t.frames_dir) / timing_points) for t in rec_tasks}
             self.sampling = plan_sample(per_frame, counts, scale, BUDGET_SHARE * left)
+            until = task_deadlines(self.sampling, scale, left)
+            # A recording not even one frame of which fits is not fed (nor judged).
+            rec_tasks = [t for t in rec_tasks if self.sampling.frames.get(t.name) != []]
             for t in rec_tasks:
                 t.frames = self.sampling.frames.get(t.name)
+                t.until_seconds = until.get(t.name)
+                t.expected_seconds = per_frame * scale.get(t.name, 1.0)
         rest = dataclasses.replace(limits, submission_seconds=max(1.0, left))
         self.progress.step("run", f"{self.located.graded_file} on {len(rec_tasks)} recordings"
                            + (f" (every {self.sampling.stride}th frame)"
                               if self.sampling and self.sampling.sampled else ""))
-        ev = run_job(self._job(rec_tasks, self.probes(), rest), progress=self.progress.frame)
+        ev = run_job(self._job(rec_tasks, [], rest), progress=self.progress.frame)
+        if probe_ev is not None:
+            ev = _merge_probes(ev, probe_ev)
         self.evidence = _merge_timing(ev, timing_ev, self.timing_name)
+        self.budget_cut = _budget_cut(ev, rec_tasks)
+        if self.sampling is not None:
+            self.sampling.cut = dict(self.budget_cut)
         self._timed("student", t0)
 
     def run_reference(self, timing_dir: Path | None) -> None:
@@ -411,11 +436,13 @@ class Pipeline:
         out = {}
         for name, rec in self.recordings.items():
             picks = self.sampling.frames.get(name) if self.sampling else None
+            cut = set(self.budget_cut.get(name, ()))
             rt = rec.truth
-            if picks is not None:
+            if picks is not None or cut:
                 # A truth frame's index is its position in the recording, as the sample's are.
-                fed = set(picks)
-                rt = dataclasses.replace(rt, frames=[f for f in rt.frames if f.index in fed])
+                fed = set(picks) if picks is not None else {f.index for f in rt.frames}
+                rt = dataclasses.replace(rt, frames=[f for f in rt.frames
+                                                     if f.index in fed and f.index not in cut])
             out[name] = rt
         return out
 
@@ -545,6 +572,8 @@ class Pipeline:
                 lines.append(f"Your node processed {ok} of {total} frames without an error.")
             if run.stopped:
                 lines.append(f"The run was stopped: {run.stopped.short()}")
+        if self.sampling is not None and (self.sampling.sampled or self.sampling.cut):
+            lines.append(self.sampling.reason())
         for res in checks:
             lines.append(f"{res.name}: {res.score:g}/{res.max_score:g}")
         for d in deductions:
@@ -576,6 +605,9 @@ class Pipeline:
         meta["recordings"] = {n: self._recording_meta(n, r) for n, r in self.recordings.items()}
         if self.sampling is not None:
             meta["sampling"] = self.sampling.to_dict()
+        elif self.budget_cut:
+            meta["sampling"] = {"sampled": False, "stride": 1, "frames": {},
+                                "cut_by_budget": dict(self.budget_cut)}
         if self.evidence is not None:
             meta["isolation"] = [
                 {"what": g.what, "detail": g.detail}
@@ -599,8 +631,12 @@ class Pipeline:
         if rec.fix is not None:
             out["truth_fix"] = rec.fix.to_dict()
         picks = self.sampling.frames.get(name) if self.sampling else None
-        if picks is not None:
-            out["frames_run"] = list(picks)
+        cut = self.budget_cut.get(name)
+        if picks is not None or cut:
+            fed = picks if picks is not None else [f.index for f in frames]
+            out["frames_run"] = [k for k in fed if k not in set(cut or ())]
+        if cut:
+            out["frames_cut_by_budget"] = list(cut)
         return out
 
     def engine_meta(self) -> dict[str, Any]:
@@ -661,23 +697,62 @@ def _never_started(ev: RunEvidence, tasks: list, probes: list[ProbeSpec]) -> Run
     return ev
 
 
+def _guard_key(g: Any) -> tuple:
+    # A guard two runs report is said once, in the recordings run's words: a count in it (the
+    # other grader folders hidden) may differ between the runs and says nothing new.
+    return (g.what, re.sub(r"\d+", "N", g.detail or ""), g.file, g.line)
+
+
+def _merge_guards(ev: RunEvidence, other: RunEvidence) -> None:
+    seen = {_guard_key(g) for g in ev.guards}
+    ev.guards = [g for g in other.guards if _guard_key(g) not in seen] + list(ev.guards)
+    ev.restarts += other.restarts
+    ev.wall_seconds += other.wall_seconds
+
+
+def _merge_probes(ev: RunEvidence, probes: RunEvidence) -> RunEvidence:
+    """The recordings' evidence with the probe run's results, guards and restarts added."""
+    ev.probes = dict(probes.probes)
+    _merge_guards(ev, probes)
+    if probes.stdout_tail:
+        ev.stdout_tail = ("--- the methods on test points ---\n" + probes.stdout_tail
+                          + "\n--- the recordings ---\n" + ev.stdout_tail)[-65536:]
+    if probes.stopped is not None and ev.stopped is None:
+        ev.stopped = probes.stopped
+    return ev
+
+
 def _merge_timing(ev: RunEvidence, timing: RunEvidence | None, name: str | None) -> RunEvidence:
     """The recordings' evidence with the timing run's recording, guards and restarts added."""
     if timing is None or not name or name not in timing.recordings:
         return ev
     ev.recordings[name] = timing.recordings[name]
-    # A guard both runs report is said once, in the recordings run's words: a count in it (the
-    # other grader folders hidden) may differ between the runs and says nothing new.
-    def key(g: Any) -> tuple:
-        return (g.what, re.sub(r"\d+", "N", g.detail or ""), g.file, g.line)
-
-    seen = {key(g) for g in ev.guards}
-    ev.guards = [g for g in timing.guards if key(g) not in seen] + list(ev.guards)
-    ev.restarts += timing.restarts
-    ev.wall_seconds += timing.wall_seconds
+    _merge_guards(ev, timing)
     if timing.stdout_tail:
-        ev.stdout_tail = (timing.stdout_tail + "\n--- the recordings ---\n" + ev.stdout_tail)[-65536:]
+        sep = "\n" if ev.stdout_tail.startswith("--- ") else "\n--- the recordings ---\n"
+        ev.stdout_tail = (timing.stdout_tail + sep + ev.stdout_tail)[-65536:]
     return ev
+
+
+def _budget_cut(ev: RunEvidence, tasks: list) -> dict[str, list[int]]:
+    """Per recording, the positions the time budget cut (not judged), when any were run.
+
+    A node that finished no frame of any recording cannot be judged on what it did: then
+    nothing is excluded and every frame is charged as not run, as before sampling existed.
+    """
+    names = [t.name for t in tasks]
+    ran = sum(len(ev.recordings[n].frames) for n in names if n in ev.recordings)
+    cut = {n: sorted(ev.recordings[n].cut) for n in names
+           if n in ev.recordings and ev.recordings[n].cut}
+    if ran:
+        return cut
+    from grader.evidence import StudentError
+
+    for n in cut:
+        if ev.recordings[n].stopped is None:
+            ev.recordings[n].stopped = StudentError(
+                "timeout", "not run: the time budget ran out before the node finished a frame")
+    return {}
 
 
 def _zero(rubric, public_only: bool, why: str) -> list[CheckResult]:

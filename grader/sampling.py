@@ -7,6 +7,9 @@ from typing import Any
 
 BUDGET_SHARE = 0.75  # of the time left after the timing run; the rest covers probes and startup
 TIMING_SHARE = 1 / 3  # of the submission's budget the timing run may use at most
+# Of the submission's budget, what the probes (method calls on test points, a fresh node) may
+# use at most: seconds for a sound node, so only a method that hangs ever meets it.
+PROBE_SHARE = 0.2
 MAX_STRIDE = 1 << 10
 
 
@@ -16,6 +19,8 @@ class SamplePlan:
 
     ``stride`` 1 means every frame. Otherwise each recording is fed the frames at positions
     ``0, stride, 2*stride, ...`` and its last frame: an even spread, at least two frames.
+    When even two frames a recording do not fit (``fewer``), each recording is fed its first
+    frame, and when those do not all fit, only the first recordings (in rubric order) are.
     """
 
     stride: int
@@ -24,25 +29,60 @@ class SamplePlan:
     budget_seconds: float
     frames: dict[str, list[int]] = field(default_factory=dict)  # positions fed, per recording
     totals: dict[str, int] = field(default_factory=dict)  # frames in each recording
+    scale: dict[str, float] = field(default_factory=dict)  # a frame's cost over a timing frame's
+    fewer: bool = False  # fewer than two frames a recording: two did not fit
+    # Positions fed but cut because the budget ran out first (not judged), per recording.
+    cut: dict[str, list[int]] = field(default_factory=dict)
 
     @property
     def sampled(self) -> bool:
-        return self.stride > 1
+        return self.stride > 1 or self.fewer
+
+    @property
+    def fits(self) -> bool:
+        """Whether the frames planned fit the budget at the measured speed."""
+        return self.planned_seconds() <= self.budget_seconds
+
+    def planned_seconds(self) -> float:
+        """Estimated seconds of the frames planned."""
+        if not self.sampled:
+            return self.estimate_seconds
+        return sum(len(v) * self.per_frame_seconds * self.scale.get(k, 1.0)
+                   for k, v in self.frames.items())
 
     def reason(self) -> str:
-        """The decision in one sentence, for results.json and the report."""
+        """The decision in a few sentences, for results.json and the report."""
+        return self._planned() + self._cut_words()
+
+    def _cut_words(self) -> str:
+        if not self.cut:
+            return ""
+        n = sum(len(v) for v in self.cut.values())
+        where = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in self.cut.items())
+        return (f" The time budget ran out before {n} of those frames ({where}): they were "
+                "cut, not judged, and cost nothing.")
+
+    def _planned(self) -> str:
         est = f"{self.estimate_seconds:.0f} s"
         if not self.sampled:
             return (f"Every frame was run: at a median {self.per_frame_seconds:.2f} s a frame "
                     f"the recordings take about {est}, within the {self.budget_seconds:.0f} s "
                     "left of the submission's time budget.")
-        return (f"Your node took a median {self.per_frame_seconds:.2f} s a frame on the timing "
+        head = (f"Your node took a median {self.per_frame_seconds:.2f} s a frame on the timing "
                 f"frames, so every frame of the graded recordings would take about {est}, more "
-                f"than the {self.budget_seconds:.0f} s left of the submission's time budget. "
-                f"It was run on one frame in {self.stride} of each recording (frames 0, "
-                f"{self.stride}, {2 * self.stride}, ... and the last); "
-                "planes, cylinders, labels and ROS output are judged on those frames only, and "
+                f"than the {self.budget_seconds:.0f} s left of the submission's time budget. ")
+        tail = ("Planes, cylinders, labels and ROS output are judged on those frames only, and "
                 "frames not run cost nothing. Slowness is charged once, by the lag check.")
+        if not self.fewer:
+            return head + (f"It was run on one frame in {self.stride} of each recording "
+                           f"(frames 0, {self.stride}, {2 * self.stride}, ... and the last). "
+                           ) + tail
+        skipped = [k for k, v in self.frames.items() if not v]
+        which = ("the first frame of each recording" if not skipped else
+                 "the first frame of " + ", ".join(k for k, v in self.frames.items() if v)
+                 + f" only ({', '.join(skipped)} not run, not judged)")
+        return head + ("Not even two frames a recording fit, so it was run on " + which
+                       + ". ") + tail
 
     def to_dict(self) -> dict[str, Any]:
         """For results.json: the decision and why in words; the measured times apart, under
@@ -55,6 +95,8 @@ class SamplePlan:
             "sampled": self.sampled,
             "stride": self.stride,
             "frames": {k: list(v) for k, v in self.frames.items()},
+            "fewer_than_two": self.fewer,
+            "cut_by_budget": {k: list(v) for k, v in self.cut.items()},
             "why": why,
             "seconds": {"per_frame": round(self.per_frame_seconds, 3),
                         "estimate": round(self.estimate_seconds, 1),
@@ -109,7 +151,46 @@ def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[st
     while cost(stride) > budget_seconds and stride < min(MAX_STRIDE, max(1, longest)):
         stride *= 2
     plan = SamplePlan(stride, per_frame_seconds, est, max(budget_seconds, 0.0),
-                      totals=dict(totals))
+                      totals=dict(totals), scale=dict(scale))
     if plan.sampled:
         plan.frames = {name: sample_positions(n, stride) for name, n in totals.items()}
+    if cost(stride) > budget_seconds and totals:
+        # Not even two frames a recording: one each (the first, in every sample above), and
+        # if those do not fit either, the first recordings' only; the first always runs.
+        plan.fewer = True
+        used = 0.0
+        plan.frames = {}
+        for name, n in totals.items():
+            one = per_frame_seconds * scale.get(name, 1.0)
+            take = n > 0 and (used == 0.0 or used + one <= budget_seconds)
+            plan.frames[name] = [0] if take else []
+            used += one if take else 0.0
     return plan
+
+
+def task_deadlines(plan: SamplePlan, scale: dict[str, float], seconds: float) -> dict[str, float]:
+    """When each recording must be done, in seconds from the start of the recordings' run.
+
+    The time is split in proportion to each recording's planned cost and accumulated in feed
+    order, so time a recording leaves unused passes to the next ones, and one slower than
+    planned loses its own last frames, never the next recording's.
+
+    Args:
+        plan: The sample plan (its ``totals`` are in feed order).
+        scale: Per recording, the cost of one of its frames over a timing frame's.
+        seconds: The seconds the recordings' run may take.
+
+    Returns:
+        Per recording, its deadline; empty when the plan has no cost to split by.
+    """
+    costs = {name: len(plan.frames[name] if name in plan.frames
+                       else sample_positions(n, plan.stride)) * scale.get(name, 1.0)
+             for name, n in plan.totals.items()}
+    total = sum(costs.values())
+    if total <= 0 or seconds <= 0:
+        return {}
+    out, acc = {}, 0.0
+    for name, c in costs.items():
+        acc += c
+        out[name] = seconds * acc / total
+    return out

@@ -9,9 +9,10 @@ import pytest
 import yaml
 from graderun import REFERENCE, bags, grader, results, scores, small_rubric
 
-from grader.sampling import plan_sample, sample_positions
+from grader.sampling import plan_sample, sample_positions, task_deadlines
 
 SLEEP_S = 3.0  # per callback: three clouds' worth of time at --rate 0.5
+RECORDING_SLEEP_S = 8.0  # per 320x180 callback of the node that is slower than it measured
 
 
 def test_sample_positions_are_even_nested_and_keep_two() -> None:
@@ -34,10 +35,17 @@ def test_plan_takes_every_frame_when_it_fits_else_the_smallest_fitting_stride() 
     assert plan.stride == 2
     assert plan.frames == {"a": [0, 2, 4, 6, 8, 9], "b": [0, 2, 3]}
     assert "one frame in 2" in plan.reason() and "charged once" in plan.reason()
-    tiny = plan_sample(100.0, totals, {"a": 2.0}, 1.0)  # nothing fits: two frames each, no fewer
-    assert all(len(v) == 2 for v in tiny.frames.values())
+    # Two frames each do not fit, one each does: the first frame of each recording.
+    one = plan_sample(2.0, totals, {}, 5.0)
+    assert one.fewer and one.frames == {"a": [0], "b": [0]} and one.fits
+    assert "the first frame of each recording" in one.reason()
+    # Not even that: the first recording's first frame, always; the rest not run.
+    tiny = plan_sample(100.0, totals, {"a": 2.0}, 1.0)
+    assert tiny.frames == {"a": [0], "b": []} and not tiny.fits
+    assert "b not run, not judged" in tiny.reason()
     doc = tiny.to_dict()
-    assert doc["sampled"] and set(doc["seconds"]) == {"per_frame", "estimate", "budget"}
+    assert doc["sampled"] and doc["fewer_than_two"]
+    assert set(doc["seconds"]) == {"per_frame", "estimate", "budget"}
 
 
 def _sleepy(dest: Path) -> Path:
@@ -88,3 +96,70 @@ def test_a_slow_correct_node_is_sampled_and_loses_only_the_lag_point(tmp_path: P
     html = (out / "report.html").read_text("utf-8")
     assert 'id="sampling"' in html and "Slowness is charged once" in html
     assert "rgbd_bag_0 (320x180, 4 frames)" in html
+
+
+def test_each_recording_gets_its_share_of_the_time_left() -> None:
+    plan = plan_sample(2.0, {"a": 10, "b": 4, "c": 2}, {"c": 2.0}, 20.0)
+    assert plan.stride == 4 and plan.fits  # a 4 frames, b 2, c 2 (at twice the cost): 20 s
+    until = task_deadlines(plan, {"c": 2.0}, 40.0)
+    assert list(until) == ["a", "b", "c"]  # feed order, cumulative
+    assert until == pytest.approx({"a": 16.0, "b": 24.0, "c": 40.0})
+    plan.cut = {"b": [3]}
+    assert plan.to_dict()["cut_by_budget"] == {"b": [3]} and "cut, not judged" in plan.reason()
+
+
+def _slower_on_the_recordings(dest: Path) -> Path:
+    """The reference, sleeping SLEEP_S on a 1280x720 (timing) frame and RECORDING_SLEEP_S on
+    the 320x180 recordings: the plan made from the timing frames is too big, and the budget
+    runs out with frames of every recording still to run."""
+    text = REFERENCE.read_text("utf-8")
+    start = "        frame_id = msg.header.frame_id\n"
+    assert start in text and "import math\n" in text
+    text = text.replace("import math\n", "import math\nimport time\n", 1)
+    text = text.replace(start, f"        time.sleep({SLEEP_S} if msg.width >= 1280 else "
+                               f"{RECORDING_SLEEP_S})\n" + start, 1)
+    dest.mkdir(parents=True)
+    (dest / "cylinder_node.py").write_text(text, "utf-8")
+    return dest
+
+
+# About 100 s: a whole grade whose budget runs out on purpose.
+@pytest.mark.slow
+def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path: Path) -> None:
+    # 80 s: two timing frames (about 4 s each with the reference's own work at 1280x720) and
+    # the probes leave about 65 s; the plan, at the timing speed, feeds 7 or 11 frames (a
+    # stride of 4 or 2) that at RECORDING_SLEEP_S need 56 or 88 s. Each recording's share of
+    # the time holds a worker start and at least one of its frames, never all of them.
+    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=80)
+    doc = yaml.safe_load(rubric.read_text())
+    doc["timing"]["reference_nominal_seconds"] = 60.0  # a sleep does not stretch with load
+    rubric.write_text(yaml.safe_dump(doc, sort_keys=False))
+    names = ["rgbd_bag_0", "rgbd_bag_1", "rgbd_bag_2"]
+    out = tmp_path / "out"
+    p = grader("run", str(_slower_on_the_recordings(tmp_path / "sub")), "--out", str(out),
+               "--rubric", str(rubric), "--bags", str(bags(tmp_path, names)))
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = results(out)
+    extra = doc["extra_data"]
+    smp = extra["sampling"]
+    cut = smp["cut_by_budget"]
+    assert smp["sampled"] and cut, smp
+    for name in names:
+        rec = extra["recordings"][name]
+        fed = smp["frames"][name]
+        # Each recording had its share of the time: it ran frames and lost only its last ones.
+        assert rec["frames_run"] and rec["frames_run"] == fed[:len(rec["frames_run"])], rec
+        assert rec["frames_run"] + rec.get("frames_cut_by_budget", []) == fed
+        assert cut.get(name, []) == rec.get("frames_cut_by_budget", [])
+    got = scores(doc)
+    assert got["lag"] == 0.0
+    want = {"box_filter": 1, "voxel_grid": 1, "plane_removal": 3, "cylinder_f1": 5,
+            "rgb_to_hsv": 1, "color_labels": 2, "stage_clouds": 0.5, "markers": 0.5}
+    assert {k: got[k] for k in want} == pytest.approx(want), json.dumps(
+        {t["tags"][1]: t["output"][:400] for t in doc["tests"] if t["score"] < t["max_score"]})
+    assert "cut, not judged" in doc["output"]
+    assert extra["run"]["restarts"] == 0  # moving on to the next recording is not a fault
+    html = (out / "report.html").read_text("utf-8")
+    assert 'id="budget-cut"' in html
+    name, frames = next(iter(cut.items()))
+    assert f"{name} frame" in html and ", ".join(map(str, frames)) in html

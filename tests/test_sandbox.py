@@ -269,18 +269,50 @@ def test_restart_limit_then_not_run(tmp_path):
     assert ev.probes["p"].error.kind == "not-run"
 
 
-def test_whole_run_limit(tmp_path):
-    job = make_job(tmp_path, "misbehave_node", frames=8,
-                   replace={'BEHAVIOUR = "none"': 'BEHAVIOUR = "none"\nimport time',
-                            "        self.n += 1\n": "        self.n += 1\n        time.sleep(0.6)\n"},
-                   limits=Limits(submission_seconds=3.5))
+def _sleepy_job(tmp_path, frames: int, sleep: float = 0.6, **kw):
+    return make_job(tmp_path, "misbehave_node", frames=frames,
+                    replace={'BEHAVIOUR = "none"': 'BEHAVIOUR = "none"\nimport time',
+                             "        self.n += 1\n":
+                             f"        self.n += 1\n        time.sleep({sleep})\n"},
+                    **kw)
+
+
+def test_whole_run_limit_cuts_the_frames_left(tmp_path):
+    job = _sleepy_job(tmp_path, 8, limits=Limits(submission_seconds=3.5))
     t0 = time.monotonic()
     ev = run_job(job)
     assert time.monotonic() - t0 < 12
-    assert ev.stopped is not None and ev.stopped.kind == "timeout"
     rec = ev.recordings["rec"]
-    assert 1 <= len(rec.frames) < 8 and rec.stopped.kind == "not-run"
-    assert rec.frames[-1].error.kind == "timeout"  # the frame running when time ran out
+    assert 1 <= len(rec.frames) < 8 and all(f.ok for f in rec.frames)
+    # The frame running when time ran out and those after it: cut, not the node's failure.
+    assert [f.index for f in rec.frames] + rec.cut == list(range(8))
+    assert ev.stopped is None and rec.stopped is None and ev.restarts == 0
+
+
+def test_a_frame_far_slower_than_planned_is_a_hang_when_the_budget_stops_it(tmp_path):
+    # Frame 0 is still running when the budget ends the run, however slowly the worker starts.
+    job = _sleepy_job(tmp_path, 3, sleep=30, limits=Limits(submission_seconds=6,
+                                                          callback_seconds=60))
+    job.frame_tasks[0].expected_seconds = 0.1  # the node "measured" far faster than this
+    rec = run_job(job).recordings["rec"]
+    assert [f.index for f in rec.frames] == [0] and rec.cut == [1, 2]
+    err = rec.frames[0].error
+    assert err.kind == "timeout" and "slower than the node" in err.message
+
+
+def test_each_task_stops_at_its_own_deadline_and_the_next_one_runs(tmp_path):
+    import dataclasses
+
+    job = _sleepy_job(tmp_path, 6, limits=Limits(submission_seconds=60))
+    first = job.frame_tasks[0]
+    # The first task may take 2 s from the job's start: the worker's start and a few frames.
+    job.frame_tasks = [dataclasses.replace(first, name="a", until_seconds=2.0),
+                       dataclasses.replace(first, name="b", frames=[0, 5])]
+    ev = run_job(job)
+    a, b = ev.recordings["a"], ev.recordings["b"]
+    assert a.cut and [f.index for f in a.frames] + a.cut == list(range(6))
+    assert [(f.index, f.ok) for f in b.frames] == [(0, True), (5, True)] and not b.cut
+    assert ev.restarts == 0 and ev.stopped is None and a.stopped is None
 
 
 # shared/ lies beside the checkout (as in CI); the test is skipped where it does not.

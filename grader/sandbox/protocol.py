@@ -38,6 +38,11 @@ class Limits:
     output_mb: int = 256  # everything the worker writes under out/
 
 
+# A frame still running this many times the node's planned time for it when the budget runs
+# out is charged as a hang; a frame stopped sooner was only slow, and is cut (not judged).
+HANG_FACTOR = 5.0
+
+
 @dataclass
 class FrameTask:
     """One frame-cache folder fed through the node's PointCloud2 subscription."""
@@ -48,6 +53,15 @@ class FrameTask:
     frames: list[int] | None = None  # a sample: feed only these frame positions, in order
     timers: bool = True  # fire the node's timers on simulated time between frames
     rate: float = 0.5  # playback rate: arrival = (stamp - first stamp) / rate
+    # Seconds after the job's start by which this task must be done (the parent's share of
+    # the time budget for it, cumulative over the tasks before it); past it, the frames left
+    # are cut by the budget: not run, and not the node's failure. None: the job's deadline.
+    until_seconds: float | None = None
+    # The node's planned seconds for one of these frames (from its timing run). A frame that
+    # cannot finish before the deadline at that speed is not started (cut), and one the budget
+    # stops after HANG_FACTOR times that is charged as a hang. None: the fastest frame of this
+    # job so far is the estimate, and a frame the budget stops is always cut.
+    expected_seconds: float | None = None
 
 
 @dataclass

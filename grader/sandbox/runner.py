@@ -38,6 +38,7 @@ from grader.recordings.model import CloudMessage, Field
 from grader.sandbox import SandboxError, engines
 from grader.sandbox.blocklist import widen
 from grader.sandbox.protocol import (  # noqa: F401 - FrameTask, Limits re-exported
+    HANG_FACTOR,
     MAX_ARRAY_BYTES,
     MAX_CLOUD_BYTES,
     MAX_DEPTH,
@@ -192,6 +193,8 @@ class _Run:
         for t, n in zip(job.frame_tasks, self.counts):
             self.ev.recordings[t.name] = RecordingRun(name=t.name, frames_total=n)
         self.frames: dict[tuple[int, int], FrameRun] = {}
+        self.cut: set[tuple[int, int]] = set()  # (task, i) not run: the time budget ran out
+        self.budget_restarts = 0  # restarts that moved on to the next task, not faults
         self.running: dict[str, Any] | None = None
         self.exit_call: dict[str, Any] | None = None
         self.fatal: dict[str, Any] | None = None
@@ -229,7 +232,7 @@ class _Run:
     # -- the attempt loop -----------------------------------------------------------------
     def run(self) -> RunEvidence:
         self._prepare()
-        start = time.monotonic()
+        start = self.start = time.monotonic()
         self.deadline = start + float(self.job.limits.submission_seconds)
         resume = {"task": 0, "frame": 0, "probe": 0}
         attempt = 0
@@ -245,6 +248,22 @@ class _Run:
             if not self.seen_hello and self.death[0] is None:
                 raise SandboxError(f"the worker did not start (exit {self.death[1]}):\n"
                                    f"{self.tails[-1][-2000:]}")
+            if self.death[0] in ("submission", "task-budget") and self._in_frames():
+                # The budget, not the node, ended these frames: not run, not charged. The
+                # planner's sample was too big for the node's speed on them.
+                nxt = self._cut_by_budget(whole=self.death[0] == "submission")
+                if nxt is None:
+                    break
+                if self.death[0] == "submission":
+                    err = StudentError("timeout", f"the whole run exceeded "
+                                                  f"{self.job.limits.submission_seconds:g} s")
+                    self.ev.stopped = err
+                    self._not_run(nxt, f"not run: {err.message}")
+                    break
+                attempt += 1
+                self.budget_restarts += 1
+                resume = nxt
+                continue
             err = self._death_error(attempt)
             nxt = self._charge(err)
             if nxt is None:
@@ -253,7 +272,7 @@ class _Run:
                 self.ev.stopped = err
                 self._not_run(nxt, f"not run: {err.message}")
                 break
-            if attempt >= int(self.job.limits.max_restarts):
+            if attempt - self.budget_restarts >= int(self.job.limits.max_restarts):
                 why = (f"not run: the worker died {attempt + 1} times "
                        f"(limit {self.job.limits.max_restarts} restarts); last: {err.message}")
                 probes = self._probes_left()
@@ -264,13 +283,13 @@ class _Run:
                     self._not_run(nxt, why, frames_only=True)
                     probe_try = True
                     attempt += 1
-                    self.ev.restarts = attempt
+                    self.ev.restarts = attempt - self.budget_restarts
                     resume = probes
                     continue
                 self._not_run(nxt, why)
                 break
             attempt += 1
-            self.ev.restarts = attempt
+            self.ev.restarts = attempt - self.budget_restarts
             resume = nxt
         self._finish()
         self.ev.wall_seconds = time.monotonic() - start
@@ -317,8 +336,10 @@ class _Run:
                     reason = "timeout"
                 elif now > self.deadline:
                     reason = "submission"
+                elif self._task_overrun(now):
+                    reason = "task-budget"
                 if reason:
-                    self._kill(proc, dump=reason != "hung-exit")
+                    self._kill(proc, dump=reason not in ("hung-exit", "task-budget"))
                     break
                 time.sleep(POLL)
             rc = proc.wait()
@@ -455,6 +476,61 @@ class _Run:
                 return lines[line - 1].strip()[:500] if 0 < line <= len(lines) else None
         return None
 
+    def _task_overrun(self, now: float) -> bool:
+        """Whether the frame running is past its task's share of the time budget, or just
+        began and cannot end within it (or the job's) at the node's speed: cut it now rather
+        than spend the time on a frame that would be cut anyway."""
+        r = self.running
+        if not r or r["phase"] not in ("frame", "timer"):
+            return False
+        task = self.job.frame_tasks[r["task_i"]]
+        end = self.deadline if task.until_seconds is None else min(
+            self.deadline, self.start + float(task.until_seconds))
+        if now > end:
+            return True
+        if r["phase"] != "frame" or (r["task_i"], r["index"]) in self.frames:
+            return False
+        done = [f.seconds for f in self.frames.values() if f.ok]
+        speed = min(done) if done else task.expected_seconds
+        return speed is not None and r["t0"] + speed > end
+
+    def _in_frames(self) -> bool:
+        """Whether the worker died feeding frames (the node up), not importing or probing."""
+        r = self.running
+        if r is not None:
+            return r["phase"] in ("frame", "timer")
+        nxt = self._first_open()
+        return self.att_import and self.constructs > 0 and nxt is not None and nxt["task"] < len(
+            self.counts)
+
+    def _cut_by_budget(self, whole: bool) -> dict[str, int] | None:
+        """Mark frames not run for want of time as cut (the running task's, or every task's
+        when ``whole``); return where to resume."""
+        r = self.running
+        first = self._first_open()
+        t0 = r["task_i"] if r is not None else (first["task"] if first else len(self.counts))
+        if r is not None and (t0, r["index"]) not in self.frames:
+            planned = self.job.frame_tasks[t0].expected_seconds
+            hang = None if planned is None else HANG_FACTOR * planned
+            took = time.monotonic() - r["t0"]
+            if hang is not None and took > hang:
+                # Far slower than the node is: a hang the hang detector had not reached yet.
+                err = StudentError("timeout", f"the frame ran {took:.0f} s, more than {hang:.0f} "
+                                              "s (far slower than the node on the timing frames) "
+                                              "before the time budget stopped it")
+                self.frames[(t0, r["index"])] = FrameRun(
+                    index=self.picks[t0][r["index"]], stamp_ns=self._stamp(t0, r["index"]),
+                    ok=False, seconds=took, error=err)
+        for t in range(t0, len(self.counts) if whole else t0 + 1):
+            rec = self.ev.recordings[self.job.frame_tasks[t].name]
+            for i in range(self.counts[t]):
+                if (t, i) not in self.frames and (t, i) not in self.cut:
+                    self.cut.add((t, i))
+                    rec.cut.append(self.picks[t][i])
+            self._progress(t)
+        self.running = None
+        return self._first_open()
+
     def _items(self) -> list[tuple[str, int, int]]:
         items = [("frame", t, i) for t, n in enumerate(self.counts) for i in range(n)]
         return items + [("probe", len(self.counts), p) for p in range(len(self.job.probes))]
@@ -462,7 +538,7 @@ class _Run:
     def _is_done(self, item: tuple[str, int, int]) -> bool:
         kind, t, i = item
         if kind == "frame":
-            return (t, i) in self.frames
+            return (t, i) in self.frames or (t, i) in self.cut
         return self.job.probes[i].name in self.ev.probes
 
     def _charge(self, err: StudentError) -> dict[str, int] | None:
@@ -542,7 +618,7 @@ class _Run:
             rec = self.ev.recordings[task.name]
             rec.frames = [self.frames[(t, i)] for i in range(self.counts[t])
                           if (t, i) in self.frames]
-            if len(rec.frames) < rec.frames_total and rec.stopped is None:
+            if len(rec.frames) + len(rec.cut) < rec.frames_total and rec.stopped is None:
                 rec.stopped = StudentError("not-run", "not run: the node could not be fed")
         for spec in self.job.probes:
             if spec.name not in self.ev.probes:
