@@ -22,10 +22,10 @@ GLOBAL_LIMIT = 600.0  # Gradescope's default time limit for the whole run
 MARGIN = 60.0  # our own deadline comes first, so the final results.json is ours
 # Of our deadline, what the grader's own work may need at 1280x720 (decode, checks, the
 # reference's timing, the report); the student's node gets the rest, so a slow node is
-# sampled rather than cut off. Measured on 2 shared cores at load 3: 79 s for a good node
-# (every frame of the 8 recordings checked), under 30 s for a sampled slow one; 150 s is
-# twice the worst, and leaves the node 390 s. Not applied to a deadline too short to split.
-GRADER_RESERVE = 150.0
+# sampled rather than cut off. Measured on 2 shared cores: 79 s for a good node (every frame
+# of the 8 recordings checked) at load 3, 163 s at load 7.8; under 30 s for a sampled slow
+# node. 180 s leaves the node 360 s. Not applied to a deadline too short to split (tests).
+GRADER_RESERVE = 180.0
 HIDDEN_VISIBILITY = "after_published"
 TEST_KEYS = {"name", "number", "score", "max_score", "status", "output", "output_format",
              "tags", "visibility", "extra_data", "name_format"}

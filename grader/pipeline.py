@@ -374,7 +374,8 @@ class Pipeline:
             # every frame would have fitted, which never costs points; a bigger one scales.
             timing_points = max(1, _points(timing_dir))
             scale = {t.name: max(1.0, _points(t.frames_dir) / timing_points) for t in rec_tasks}
-            self.sampling = plan_sample(per_frame, counts, scale, BUDGET_SHARE * left)
+            self.sampling = plan_sample(per_frame, counts, scale, BUDGET_SHARE * left,
+                                        cover=self._first_frame_colours())
             until = task_deadlines(self.sampling, scale, left)
             # A recording not even one frame of which fits is not fed (nor judged).
             rec_tasks = [t for t in rec_tasks if self.sampling.frames.get(t.name) != []]
@@ -384,7 +385,7 @@ class Pipeline:
                 t.expected_seconds = per_frame * scale.get(t.name, 1.0)
         rest = dataclasses.replace(limits, submission_seconds=max(1.0, left))
         self.progress.step("run", f"{self.located.graded_file} on {len(rec_tasks)} recordings"
-                           + (f" (every {self.sampling.stride}th frame)"
+                           + (" (a sample: too slow for every frame)"
                               if self.sampling and self.sampling.sampled else ""))
         ev = run_job(self._job(rec_tasks, [], rest), progress=self.progress.frame)
         if probe_ev is not None:
@@ -394,6 +395,15 @@ class Pipeline:
         if self.sampling is not None:
             self.sampling.cut = dict(self.budget_cut)
         self._timed("student", t0)
+
+    def _first_frame_colours(self) -> dict[str, set[str]]:
+        """Per recording, the colours of the truth cylinders in its first frame."""
+        out = {}
+        for name, rec in self.recordings.items():
+            first = next((f for f in rec.truth.frames if f.index == 0), None)
+            if first is not None and first.truth is not None:
+                out[name] = {c.color for c in first.truth.cylinders}
+        return out
 
     def run_reference(self, timing_dir: Path | None) -> None:
         from grader.sandbox.runner import SandboxJob, run_job

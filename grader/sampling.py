@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
-BUDGET_SHARE = 0.75  # of the time left after the timing run; the rest covers probes and startup
+# Of the time left after the timing and probe runs; the rest covers the worker's start and
+# frames slower than the timing ones (a plan too big for the node only cuts its last frames).
+BUDGET_SHARE = 0.85
 TIMING_SHARE = 1 / 3  # of the submission's budget the timing run may use at most
 # Of the submission's budget, what the probes (method calls on test points, a fresh node) may
 # use at most: seconds for a sound node, so only a method that hangs ever meets it.
@@ -123,7 +126,7 @@ def sample_positions(n: int, stride: int) -> list[int]:
 
 
 def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[str, float],
-                budget_seconds: float) -> SamplePlan:
+                budget_seconds: float, cover: dict[str, set[str]] | None = None) -> SamplePlan:
     """Choose the stride from a measured speed: the smallest power of two whose sample fits.
 
     The estimate is bucketed onto powers of two, so machine noise moves the decision only
@@ -135,6 +138,8 @@ def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[st
         totals: Frames per graded recording.
         scale: Per recording, the cost of one of its frames over a timing frame's.
         budget_seconds: Seconds the recordings may take.
+        cover: Per recording, what its first frame shows (the cylinder colours): when not
+            every recording gets a frame, those that show the most not yet shown go first.
 
     Returns:
         The plan.
@@ -159,13 +164,32 @@ def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[st
         # if those do not fit either, the first recordings' only; the first always runs.
         plan.fewer = True
         used = 0.0
-        plan.frames = {}
-        for name, n in totals.items():
-            one = per_frame_seconds * scale.get(name, 1.0)
-            take = n > 0 and (used == 0.0 or used + one <= budget_seconds)
-            plan.frames[name] = [0] if take else []
-            used += one if take else 0.0
+        taken: set[str] = set()
+        # On the power of two nearest the measured speed, as the stride is, so noise moves
+        # which recordings run only near a bucket edge.
+        bucket = 2.0 ** round(math.log2(max(per_frame_seconds, 1e-3)))
+        for name in _cover_order(totals, cover or {}):
+            one = bucket * scale.get(name, 1.0)
+            if totals[name] > 0 and (not taken or used + one <= budget_seconds):
+                taken.add(name)
+                used += one
+        # Fed in rubric order, as every other plan is.
+        plan.frames = {name: [0] if name in taken else [] for name in totals}
     return plan
+
+
+def _cover_order(totals: dict[str, int], cover: dict[str, set[str]]) -> list[str]:
+    """Recordings greedily by what their first frame adds to what is shown, ties in rubric
+    order; those that add nothing after, in rubric order."""
+    left, shown, out = list(totals), set(), []
+    while left:
+        best = max(left, key=lambda n: (len(cover.get(n, set()) - shown), -left.index(n)))
+        if not cover.get(best, set()) - shown:
+            break
+        out.append(best)
+        shown |= cover[best]
+        left.remove(best)
+    return out + left
 
 
 def task_deadlines(plan: SamplePlan, scale: dict[str, float], seconds: float) -> dict[str, float]:

@@ -43,6 +43,9 @@ def test_plan_takes_every_frame_when_it_fits_else_the_smallest_fitting_stride() 
     tiny = plan_sample(100.0, totals, {"a": 2.0}, 1.0)
     assert tiny.frames == {"a": [0], "b": []} and not tiny.fits
     assert "b not run, not judged" in tiny.reason()
+    # Then what the first frames show decides which recordings run: the pink one first.
+    cover = {"a": {"red"}, "b": {"red", "pink"}}
+    assert plan_sample(100.0, totals, {}, 1.0, cover=cover).frames == {"a": [], "b": [0]}
     doc = tiny.to_dict()
     assert doc["sampled"] and doc["fewer_than_two"]
     assert set(doc["seconds"]) == {"per_frame", "estimate", "budget"}
@@ -63,9 +66,10 @@ def _sleepy(dest: Path) -> Path:
 # A whole grade whose node sleeps through its budget (about 45 s): slow, run in CI.
 @pytest.mark.slow
 def test_a_slow_correct_node_is_sampled_and_loses_only_the_lag_point(tmp_path: Path) -> None:
-    # A budget of 45 s: the two timing frames take a third at most, and what is left cannot
-    # hold the 16 recorded frames at the node's measured speed (>= 3 s each): a sample runs.
-    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=45)
+    # A budget of 60 s: the two timing frames (about 4 s each) and the probes leave about
+    # 45 s, which cannot hold the 16 recorded frames at the node's measured speed, nor the 11
+    # of a stride of 2, but holds the 7 of a stride of 4 with room to spare.
+    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=60)
     doc = yaml.safe_load(rubric.read_text())
     # A sleep does not stretch with the machine's load as the reference's work does: judge the
     # lag on raw times (no machine is 400x slower than the reference's budgeted median).
