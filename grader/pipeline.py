@@ -17,7 +17,7 @@ from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, PROBE_SHARE, TIMING_SHARE
-from grader.sandbox.protocol import SETUP_NOTES, frame_files
+from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
 
 if TYPE_CHECKING:
     from grader.options import GradeOptions
@@ -365,8 +365,13 @@ class Pipeline:
             probe_ev = run_job(self._job([], probes, capped), progress=self.progress.frame)
         left = limits.submission_seconds - (time.monotonic() - t0)
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
+        per_frame = None
         if timing_rec is not None and timing_rec.frames:
             per_frame = float(np.median([f.seconds for f in timing_rec.frames]))
+        elif timing_rec is not None and timing_rec.cut:
+            # Not one timing frame finished within the timing run's cap: at least that long.
+            per_frame = TIMING_SHARE * limits.submission_seconds
+        if per_frame is not None:
             # Positions in the frame cache (a truth fix may exclude frames from the truth).
             counts = {t.name: len(frame_files(Path(t.frames_dir))) for t in rec_tasks}
             # A smaller frame is assumed to cost what a timing frame did (much of a node's
@@ -384,6 +389,12 @@ class Pipeline:
                 t.until_seconds = until.get(t.name)
                 t.expected_seconds = per_frame * scale.get(t.name, 1.0)
         rest = dataclasses.replace(limits, submission_seconds=max(1.0, left))
+        planned = [t.expected_seconds for t in rec_tasks if t.expected_seconds]
+        if planned:
+            # The hang detector measured against the node's own speed: a node that took 100 s
+            # on a timing frame (a slow node on a loaded machine) is not hung at 120 s.
+            rest = dataclasses.replace(rest, callback_seconds=max(
+                rest.callback_seconds, HANG_FACTOR * max(planned)))
         self.progress.step("run", f"{self.located.graded_file} on {len(rec_tasks)} recordings"
                            + (" (a sample: too slow for every frame)"
                               if self.sampling and self.sampling.sampled else ""))
