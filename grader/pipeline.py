@@ -16,7 +16,7 @@ from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
-from grader.sampling import BUDGET_SHARE, PROBE_SHARE, TIMING_SHARE
+from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
 
 if TYPE_CHECKING:
@@ -380,7 +380,8 @@ class Pipeline:
             timing_points = max(1, _points(timing_dir))
             scale = {t.name: max(1.0, _points(t.frames_dir) / timing_points) for t in rec_tasks}
             self.sampling = plan_sample(per_frame, counts, scale, BUDGET_SHARE * left,
-                                        cover=self._first_frame_colours())
+                                        cover=self._first_frame_colours(),
+                                        fewer_budget=FEWER_SHARE * left)
             until = task_deadlines(self.sampling, scale, left)
             # A recording not even one frame of which fits is not fed (nor judged).
             rec_tasks = [t for t in rec_tasks if self.sampling.frames.get(t.name) != []]

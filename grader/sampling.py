@@ -9,6 +9,7 @@ from typing import Any
 # Of the time left after the timing and probe runs; the rest covers the worker's start and
 # frames slower than the timing ones (a plan too big for the node only cuts its last frames).
 BUDGET_SHARE = 0.85
+FEWER_SHARE = 0.95  # the same, for one frame a recording: one worker start, no spread
 TIMING_SHARE = 1 / 3  # of the submission's budget the timing run may use at most
 # Of the submission's budget, what the probes (method calls on test points, a fresh node) may
 # use at most: seconds for a sound node, so only a method that hangs ever meets it.
@@ -126,7 +127,8 @@ def sample_positions(n: int, stride: int) -> list[int]:
 
 
 def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[str, float],
-                budget_seconds: float, cover: dict[str, set[str]] | None = None) -> SamplePlan:
+                budget_seconds: float, cover: dict[str, set[str]] | None = None,
+                fewer_budget: float | None = None) -> SamplePlan:
     """Choose the stride from a measured speed: the smallest power of two whose sample fits.
 
     The estimate is bucketed onto powers of two, so machine noise moves the decision only
@@ -140,6 +142,8 @@ def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[st
         budget_seconds: Seconds the recordings may take.
         cover: Per recording, what its first frame shows (the cylinder colours): when not
             every recording gets a frame, those that show the most not yet shown go first.
+        fewer_budget: The seconds one frame a recording is planned against (default
+            ``budget_seconds``): a single frame each needs less margin than a sample does.
 
     Returns:
         The plan.
@@ -165,12 +169,13 @@ def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[st
         plan.fewer = True
         used = 0.0
         taken: set[str] = set()
-        # On the power of two nearest the measured speed, as the stride is, so noise moves
-        # which recordings run only near a bucket edge.
-        bucket = 2.0 ** round(math.log2(max(per_frame_seconds, 1e-3)))
+        # On a quarter-octave grid, as the stride is on powers of two, so noise moves which
+        # recordings run only near a bucket edge.
+        bucket = 2.0 ** (round(4 * math.log2(max(per_frame_seconds, 1e-3))) / 4)
+        room = budget_seconds if fewer_budget is None else fewer_budget
         for name in _cover_order(totals, cover or {}):
             one = bucket * scale.get(name, 1.0)
-            if totals[name] > 0 and (not taken or used + one <= budget_seconds):
+            if totals[name] > 0 and (not taken or used + one <= room):
                 taken.add(name)
                 used += one
         # Fed in rubric order, as every other plan is.
