@@ -202,7 +202,8 @@ def task_deadlines(plan: SamplePlan, scale: dict[str, float], seconds: float) ->
 
     The time is split in proportion to each recording's planned cost and accumulated in feed
     order, so time a recording leaves unused passes to the next ones, and one slower than
-    planned loses its own last frames, never the next recording's.
+    planned loses its own last frames, never the next recording's. With one frame a recording
+    (``plan.fewer``), each may run until only the planned time of those after it is left.
 
     Args:
         plan: The sample plan (its ``totals`` are in feed order).
@@ -218,6 +219,15 @@ def task_deadlines(plan: SamplePlan, scale: dict[str, float], seconds: float) ->
     total = sum(costs.values())
     if total <= 0 or seconds <= 0:
         return {}
+    if plan.fewer:
+        # One frame each: a frame cut is a recording lost, so each may use all the time but
+        # what the ones after it are planned to need (the first is the surest to finish).
+        per = plan.per_frame_seconds
+        out, after = {}, sum(costs.values()) * per
+        for name, c in costs.items():
+            after -= c * per
+            out[name] = max(seconds - after, 0.0)
+        return out
     out, acc = {}, 0.0
     for name, c in costs.items():
         acc += c

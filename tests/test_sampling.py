@@ -108,6 +108,10 @@ def test_each_recording_gets_its_share_of_the_time_left() -> None:
     until = task_deadlines(plan, {"c": 2.0}, 40.0)
     assert list(until) == ["a", "b", "c"]  # feed order, cumulative
     assert until == pytest.approx({"a": 16.0, "b": 24.0, "c": 40.0})
+    # One frame each: the first may use all but what the later ones are planned to need.
+    one = plan_sample(10.0, {"a": 10, "b": 4, "c": 2}, {}, 35.0)
+    assert one.fewer and one.frames == {"a": [0], "b": [0], "c": [0]}
+    assert task_deadlines(one, {}, 40.0) == pytest.approx({"a": 20.0, "b": 30.0, "c": 40.0})
     plan.cut = {"b": [3]}
     assert plan.to_dict()["cut_by_budget"] == {"b": [3]} and "cut, not judged" in plan.reason()
 
