@@ -134,10 +134,11 @@ def _slower_on_the_recordings(dest: Path) -> Path:
 # About 100 s: a whole grade whose budget runs out on purpose.
 @pytest.mark.slow
 def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path: Path) -> None:
-    # 80 s: two timing frames (about 4 s each with the reference's own work at 1280x720) and
-    # the probes leave about 65 s; the plan, at the timing speed, feeds 7 or 11 frames (a
-    # stride of 4 or 2) that at RECORDING_SLEEP_S need 56 or 88 s. Each recording's share of
-    # the time holds a worker start and at least one of its frames, never all of them.
+    # 80 s: two timing frames (3.5 to 4.5 s each with the reference's own work at 1280x720)
+    # and the probes leave about 65 s; the plan, at the timing speed, feeds every frame or a
+    # stride of 2 or 4 (16, 11 or 7 frames), which at RECORDING_SLEEP_S need 56 s or more.
+    # Each recording's share of the time holds a worker start and at least one of its frames,
+    # never all of them.
     rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=80)
     doc = yaml.safe_load(rubric.read_text())
     doc["timing"]["reference_nominal_seconds"] = 60.0  # a sleep does not stretch with load
@@ -151,10 +152,10 @@ def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path:
     extra = doc["extra_data"]
     smp = extra["sampling"]
     cut = smp["cut_by_budget"]
-    assert smp["sampled"] and cut, smp
+    assert cut, smp  # sampled or not (that depends on the load), the plan was too big
     for name in names:
         rec = extra["recordings"][name]
-        fed = smp["frames"][name]
+        fed = smp["frames"][name] if smp["sampled"] else list(range(rec["frames"]))
         # Each recording had its share of the time: it ran frames and lost only its last ones.
         assert rec["frames_run"] and rec["frames_run"] == fed[:len(rec["frames_run"])], rec
         assert rec["frames_run"] + rec.get("frames_cut_by_budget", []) == fed
