@@ -449,9 +449,9 @@ class Pipeline:
 
         if timing_dir is None or not self.opts.use_reference:
             return
-        ref = reference_dir() / "cylinder_node.py"
+        ref = _reference_file()
         if not ref.is_file():
-            self.notes.append("No reference solution here: timing uses the plain 0.5x budget.")
+            self.notes.append(NO_REFERENCE)
             return
         t0 = time.monotonic()
         ws = self.tmp / "reference"
@@ -607,6 +607,9 @@ class Pipeline:
         self.run_student(timing_dir)
         if self.reference_needed():
             self.run_reference(timing_dir)
+        elif timing_dir is not None and self.opts.use_reference and not _reference_file().is_file():
+            # Said whether or not it was needed: the edition has no reference to scale by.
+            self.notes.append(NO_REFERENCE)
         checks = self.run_checks()
         deductions = self.deductions()
         self.checks = checks
@@ -722,6 +725,13 @@ class Pipeline:
             "public_only": self.opts.public_only,
             "rubric": self.rubric,
         }
+
+
+NO_REFERENCE = "No reference solution here: timing uses the plain 0.5x budget."
+
+
+def _reference_file() -> Path:
+    return reference_dir() / "cylinder_node.py"
 
 
 def _points(frames_dir: Path | None) -> int:

@@ -61,8 +61,8 @@ variants:
     why: >
       One SVD per voxel in a Python loop: about 5,000 voxels per frame is a few tenths of a
       second, which keeps up with one cloud a second, so the lag point is deserved (measured, not
-      assumed).
-    output: {lag: ["processes 100% of the clouds"]}
+      assumed: on raw times, or scaled by the reference's when the machine is slow).
+    output: {lag: ["its backlog stays flat"]}
   slow_dense_normals:
     why: >
       Slow but correct: one SVD per box-filtered point in a Python loop, about 10 s a 1280x720
