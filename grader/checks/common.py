@@ -185,15 +185,23 @@ def input_match(ft: FrameTruth, pc: PublishedCloud, box: BoxView | None = None) 
     Returns:
         The match of ``finite_points(pc.cloud.xyz)`` against the input.
     """
-    key = ("input_match", id(ft))
-    got = pc.derived.get(key)
+    got = known_match(ft, pc)
     if got is None:
         assert pc.cloud is not None
         q = finite_points(pc.cloud.xyz)
-        got = pc.derived[key] = (
+        got = pc.derived[_match_key(ft)] = (
             frame_index(ft).lookup(q) if box is None else
             frame_index(ft).lookup(q, box.rows, box.xyz))
     return got
+
+
+def _match_key(ft: FrameTruth) -> tuple[str, int]:
+    return ("input_match", id(ft))
+
+
+def known_match(ft: FrameTruth, pc: PublishedCloud) -> PointMatch | None:
+    """The match :func:`input_match` made of ``pc`` against ``ft``, if one was made."""
+    return pc.derived.get(_match_key(ft))
 
 
 def sorted_unique(a: np.ndarray) -> np.ndarray:

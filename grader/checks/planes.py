@@ -14,6 +14,7 @@ from grader.checks.common import (
     held,
     input_box,
     input_match,
+    known_match,
     sorted_unique,
     take_rows,
 )
@@ -336,7 +337,7 @@ def _is_rows(index: np.ndarray, rows: np.ndarray) -> bool:
 
 def _box_copy(ft: FrameTruth, pc: PublishedCloud, params: dict[str, Any]) -> bool:
     """Whether the cloud is the box's own input rows, bit for bit and in order."""
-    match = pc.derived.get(("input_match", id(ft)))
+    match = known_match(ft, pc)
     return match is not None and _is_rows(match.index, input_box(ft, *box_of(params)).rows)
 
 
@@ -353,17 +354,19 @@ def _measure(out: FrameOutcome, cells: FrameTruthCells, pi: np.ndarray, ci: np.n
             out.per_plane[f"{cells.kinds[p]}#{p}"] = 1.0 - float(still.mean())
         out.removed = 1.0 - left / total
     if cells.cylinders:
-        total = kept = 0
-        for j, tc in cells.cylinders.items():
-            kept += int(held(tc, _dilate(sorted_unique(pcells[ci == j]), k)).sum())
-            total += len(tc)
-        out.kept = kept / total
+        out.kept = _kept_share(cells.cylinders, ci, pcells, k)
     if cells.walls:
-        total = kept = 0
-        for w, tc in cells.walls.items():
-            kept += int(held(tc, _dilate(sorted_unique(pcells[pi == w]), kw)).sum())
-            total += len(tc)
-        out.wall_kept = kept / total
+        out.wall_kept = _kept_share(cells.walls, pi, pcells, kw)
+
+
+def _kept_share(truth: dict[int, np.ndarray], labels: np.ndarray, pcells: np.ndarray,
+                k: int) -> float:
+    """Share of the truth cells still holding their surface's points (within ``k`` cells)."""
+    total = kept = 0
+    for key, tc in truth.items():
+        kept += int(held(tc, _dilate(sorted_unique(pcells[labels == key]), k)).sum())
+        total += len(tc)
+    return kept / total
 
 
 def judge_frame(
