@@ -51,16 +51,22 @@ def test_plan_takes_every_frame_when_it_fits_else_the_smallest_fitting_stride() 
     assert set(doc["seconds"]) == {"per_frame", "estimate", "budget"}
 
 
-def _sleepy(dest: Path) -> Path:
-    """The reference, sleeping SLEEP_S in every callback: correct, and far too slow."""
+def _sleeping_reference(dest: Path, seconds: str) -> Path:
+    """The reference, sleeping ``seconds`` (a Python expression over ``msg``) in every
+    callback before its work: correct, and as slow as asked."""
     text = REFERENCE.read_text("utf-8")
     start = "        frame_id = msg.header.frame_id\n"
     assert start in text and "import math\n" in text
     text = text.replace("import math\n", "import math\nimport time\n", 1)
-    text = text.replace(start, f"        time.sleep({SLEEP_S})\n" + start, 1)
+    text = text.replace(start, f"        time.sleep({seconds})\n" + start, 1)
     dest.mkdir(parents=True)
     (dest / "cylinder_node.py").write_text(text, "utf-8")
     return dest
+
+
+def _sleepy(dest: Path) -> Path:
+    """The reference, sleeping SLEEP_S in every callback: correct, and far too slow."""
+    return _sleeping_reference(dest, str(SLEEP_S))
 
 
 # A whole grade whose node sleeps through its budget (about 45 s): slow, run in CI.
@@ -120,15 +126,7 @@ def _slower_on_the_recordings(dest: Path) -> Path:
     """The reference, sleeping SLEEP_S on a 1280x720 (timing) frame and RECORDING_SLEEP_S on
     the 320x180 recordings: the plan made from the timing frames is too big, and the budget
     runs out with frames of every recording still to run."""
-    text = REFERENCE.read_text("utf-8")
-    start = "        frame_id = msg.header.frame_id\n"
-    assert start in text and "import math\n" in text
-    text = text.replace("import math\n", "import math\nimport time\n", 1)
-    text = text.replace(start, f"        time.sleep({SLEEP_S} if msg.width >= 1280 else "
-                               f"{RECORDING_SLEEP_S})\n" + start, 1)
-    dest.mkdir(parents=True)
-    (dest / "cylinder_node.py").write_text(text, "utf-8")
-    return dest
+    return _sleeping_reference(dest, f"{SLEEP_S} if msg.width >= 1280 else {RECORDING_SLEEP_S}")
 
 
 # About 100 s: a whole grade whose budget runs out on purpose.
