@@ -28,13 +28,15 @@ import resource
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+
+from graderun import install_autograder  # noqa: E402
+
 SYSTEM_PYTHON = f"/usr/bin/python{sys.version_info[0]}.{sys.version_info[1]}"
 
 
@@ -49,24 +51,8 @@ def build_root(rubric: Path, root: Path, full_from: Path | None,
     zpath = root / "autograder.zip"
     subprocess.run([sys.executable, "-m", "grader.cli", "gradescope", "build", "--out",
                     str(zpath), "--rubric", str(rubric)], check=True, cwd=REPO)
-    src = root / "source"
-    with zipfile.ZipFile(zpath) as zf:
-        zf.extractall(src)
-        for info in zf.infolist():
-            mode = (info.external_attr >> 16) & 0o777
-            if mode:
-                os.chmod(src / info.filename, mode)
-    venv = root / "venv"
     base = SYSTEM_PYTHON if Path(SYSTEM_PYTHON).exists() else sys.executable
-    subprocess.run([base, "-m", "venv", "--without-pip", str(venv)], check=True)
-    (whl,) = src.glob("*.whl")
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
-                    "install", "-q", "--no-deps", "--no-index", str(whl)], check=True)
-    site = subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print("
-                           "sysconfig.get_paths()['purelib'])"], capture_output=True, text=True,
-                          check=True).stdout.strip()
-    # The grader's dependencies (numpy, ...) from this interpreter, as pip would install them.
-    (Path(site) / "_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    src, venv, _ = install_autograder(zpath, root, base)
     if cache_from is not None:
         shutil.copytree(cache_from, root / "cache", dirs_exist_ok=True)
     if full_from is not None:

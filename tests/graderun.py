@@ -7,6 +7,8 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
+import zipfile
 from pathlib import Path
 
 import yaml
@@ -76,3 +78,32 @@ def strip_timing(doc):
 
 def scores(doc: dict) -> dict[str, float]:
     return {t["tags"][1]: t["score"] for t in doc["tests"]}
+
+
+def install_autograder(zpath: Path, root: Path, base_python: str) -> tuple[Path, Path, Path]:
+    """Lay out ``root`` as Gradescope's setup.sh does, up to ``prepare``.
+
+    The zip is unpacked into ``root/source`` (keeping its file modes) and its wheel installed
+    into a venv ``root/venv`` made by ``base_python``; the grader's dependencies come from this
+    interpreter, as pip would have installed them.
+
+    Returns:
+        ``(source folder, venv folder, the venv's site-packages)``.
+    """
+    src = root / "source"
+    with zipfile.ZipFile(zpath) as zf:
+        zf.extractall(src)
+        for info in zf.infolist():
+            mode = (info.external_attr >> 16) & 0o777
+            if mode:
+                os.chmod(src / info.filename, mode)
+    venv = root / "venv"
+    subprocess.run([base_python, "-m", "venv", "--without-pip", str(venv)], check=True)
+    (whl,) = src.glob("*.whl")
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
+                    "install", "-q", "--no-deps", "--no-index", str(whl)], check=True)
+    site = subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print("
+                           "sysconfig.get_paths()['purelib'])"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    (Path(site) / "_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    return src, venv, Path(site)

@@ -8,7 +8,6 @@ import shutil
 import stat
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import time
 import zipfile
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from batch_cases.cases import sources
+from graderun import install_autograder
 
 from grader.batch.runner import kill_tree
 
@@ -75,25 +75,10 @@ def autograder(tmp_path_factory: pytest.TempPathFactory) -> dict:
     # Under /tmp and world-traversable, like /autograder, so the nobody checks mean something.
     root = Path(tempfile.mkdtemp(prefix="autograder-", dir="/tmp"))
     os.chmod(root, 0o755)
-    src = root / "source"
-    with zipfile.ZipFile(zpath) as zf:
-        zf.extractall(src)
-        for info in zf.infolist():
-            mode = (info.external_attr >> 16) & 0o777
-            if mode:
-                os.chmod(src / info.filename, mode)
-    venv = root / "venv"
     # A system Python (as on Gradescope's image) lets the worker really drop to nobody; this
     # venv's own interpreter may live where nobody cannot read it.
     base = SYSTEM_PYTHON if readable_by_nobody(Path(SYSTEM_PYTHON)) else sys.executable
-    subprocess.run([base, "-m", "venv", "--without-pip", str(venv)], check=True)
-    (whl,) = src.glob("*.whl")
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
-                    "install", "-q", "--no-deps", "--no-index", str(whl)], check=True)
-    site = subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print("
-                           "sysconfig.get_paths()['purelib'])"], capture_output=True, text=True,
-                          check=True).stdout.strip()
-    (Path(site) / "_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    src, venv, site = install_autograder(zpath, root, base)
     # What setup.sh does last: warm the frame cache and lock the grader's files away.
     subprocess.run([str(venv / "bin" / "python"), "-m", "grader.gradescope", "prepare", "--root",
                     str(root), "--rubric", str(src / "rubric" / "small.yaml")], cwd=root,
