@@ -132,14 +132,6 @@ class BoxView:
     rows: np.ndarray
     xyz: np.ndarray
 
-    def float64(self) -> np.ndarray:
-        """The points widened to float64 (exactly), made once."""
-        if self._f64 is None:
-            self._f64 = self.xyz.astype(np.float64)
-        return self._f64
-
-    _f64: np.ndarray | None = None
-
 
 def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
     """The frame's input points inside ``lo..hi``, computed once per frame and box.
