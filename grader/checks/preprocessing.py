@@ -272,6 +272,7 @@ class _Occupied:
         self.origin, self.v = origin, v
         self.grid: np.ndarray | None = None
         self.keys = np.zeros(0, np.int64)
+        self.lo, self.shape = [0, 0, 0], [0, 0, 0]  # the cells' range (none: empty)
         cols = self._cols(source)
         if source.shape[1] == 0:
             self.count = 0
@@ -289,8 +290,7 @@ class _Occupied:
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(origin and size, counts and range, grid bits or keys): what :meth:`from_arrays` reads."""
         dense = self.grid is not None
-        head = np.array([int(dense), self.count, *(getattr(self, "lo", [0, 0, 0])),
-                         *(getattr(self, "shape", [0, 0, 0]))], dtype=np.int64)
+        head = np.array([int(dense), self.count, *self.lo, *self.shape], dtype=np.int64)
         body = np.packbits(self.grid) if dense else self.keys
         return np.array([*self.origin, self.v], dtype=np.float64), head, body
 
