@@ -84,40 +84,39 @@ def load_recording(
 ) -> GradedRecording:
     """Decode a recording for the parent (clouds, truth, point labels) and cache worker inputs.
 
-    ``seconds["labels"]`` (when given) accumulates the time spent on labels and point indexes.
+    ``seconds["labels"]`` (when given) accumulates the time spent on labels.
     """
     from grader.recordings.cloud import decode_cloud
-    from grader.recordings.framecache import cached_frames, iter_frame_inputs
+    from grader.recordings.framecache import cache_dir_for, cached_frames, iter_cached_frames
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
-    from grader.recordings.pointindex import PointIndex
     from grader.recordings.truthfix import load_fixed_truth
 
     truth, fix = load_fixed_truth(truth_path) if truth_path else (None, None)
-    frames_dir = cached_frames(path, frame_root, topic)
     cached = load_parsed(name, path, topic, truth, truth_path, parsed_root(frame_root))
     if cached is not None:
-        return GradedRecording(cached, frames_dir, fix)
+        return GradedRecording(cached, cached_frames(path, frame_root, topic), fix)
     by_stamp = truth.by_stamp() if truth else {}
     frames = []
-    # The frame cache holds the recording's messages decompressed: decode those (mapped from
-    # the page cache it was just written through), not the recording a second time.
-    for msg in iter_frame_inputs(frames_dir):
+    # Each message is decoded as the frame cache is written (the next one decompressing
+    # meanwhile), or from the cache when it exists: the recording is decompressed once.
+    for msg in iter_cached_frames(path, frame_root, topic):
         cloud = decode_cloud(msg)
         tf = by_stamp.get(msg.stamp_ns)
         plane_idx = cyl_idx = None
         t0 = time.monotonic()
         if tf is not None:
             plane_idx, cyl_idx = label_points(cloud.xyz, tf)
-        index = PointIndex.build(cloud.xyz)
         if seconds is not None:
             seconds["labels"] = round(seconds.get("labels", 0.0) + time.monotonic() - t0, 4)
-        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx, index))
+        # No point index here: most grades never search the whole cloud, so a check makes it
+        # on first use (checks.common.frame_index) and the derived cache keeps it.
+        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
         if progress is not None:  # (task, done, total): frames decoded so far
             progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
     rec = RecordingTruth(name, str(path), frames)
     save_parsed(rec, path, topic, truth_path, parsed_root(frame_root))
-    return GradedRecording(rec, frames_dir, fix)
+    return GradedRecording(rec, cache_dir_for(path, frame_root, topic), fix)
 
 
 def _student_source(root: Path, rel: str) -> str:

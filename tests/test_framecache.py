@@ -14,9 +14,11 @@ import pytest
 from grader.recordings import RecordingError
 from grader.recordings.cloud import decode_cloud, encode_cloud
 from grader.recordings.framecache import (
+    cache_dir_for,
     cache_key,
     cached_frames,
     fingerprint,
+    iter_cached_frames,
     iter_frame_inputs,
     read_frame_input,
     write_frame_inputs,
@@ -203,3 +205,63 @@ def test_iter_frame_inputs_yields_the_recordings_messages(tmp_path: Path):
     (dest / "index.json").unlink()
     with pytest.raises(RecordingError, match="not a complete frame cache"):
         next(iter_frame_inputs(dest))
+
+
+def _same_messages(got: list[CloudMessage], want: list[CloudMessage]) -> None:
+    assert [m.index for m in got] == [m.index for m in want]
+    for g, w in zip(got, want):
+        assert (g.stamp_ns, g.frame_id, g.height, g.width, g.fields) == (
+            w.stamp_ns, w.frame_id, w.height, w.width, w.fields)
+        assert np.array_equal(np.asarray(g.data), np.asarray(w.data))
+
+
+def test_iter_cached_frames_yields_while_writing_then_reads_the_cache(tmp_path: Path, monkeypatch):
+    import threading
+
+    from grader.recordings import framecache
+
+    bag = write_rosbag2(tmp_path / "bag", clouds(5, seed=4))
+    want = list(read_clouds(bag))
+    root = tmp_path / "cache"
+    threads = []
+    real = framecache.write_frame_inputs
+
+    def spy(*a, **k):
+        threads.append(threading.current_thread().name)
+        return real(*a, **k)
+
+    monkeypatch.setattr(framecache, "write_frame_inputs", spy)
+    got = list(iter_cached_frames(bag, root))
+    _same_messages(got, want)
+    assert threads == ["frame-cache"]  # written by the background thread
+    dest = cache_dir_for(bag, root)
+    assert [p.name for p in root.iterdir()] == [dest.name]
+    _same_messages(list(iter_frame_inputs(dest)), want)
+    # The second time the complete cache is read, and nothing is written.
+    _same_messages(list(iter_cached_frames(bag, root)), want)
+    assert threads == ["frame-cache"]
+    assert threading.active_count() == 1
+
+
+def test_iter_cached_frames_stopped_early_leaves_no_cache(tmp_path: Path):
+    import threading
+
+    bag = write_mcap(tmp_path / "bag.mcap", clouds(6))
+    root = tmp_path / "cache"
+    it = iter_cached_frames(bag, root)
+    assert next(it).index == 0
+    it.close()  # the reader goes away (e.g. a decode failed)
+    assert threading.active_count() == 1
+    assert not root.exists() or list(root.iterdir()) == []
+    assert [m.index for m in iter_cached_frames(bag, root)] == list(range(6))
+
+
+def test_iter_cached_frames_raises_what_the_writer_met(tmp_path: Path):
+    bag = write_mcap(tmp_path / "b.mcap", clouds(3))
+    with pytest.raises(RecordingError, match="no topic /x"):
+        list(iter_cached_frames(bag, tmp_path / "c", topic="/x"))
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(bag.read_bytes()[: bag.stat().st_size // 2])
+    with pytest.raises(RecordingError):
+        list(iter_cached_frames(cut, tmp_path / "d"))
+    assert not (tmp_path / "d").exists() or list((tmp_path / "d").iterdir()) == []

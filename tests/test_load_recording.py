@@ -9,7 +9,6 @@ from grader.pipeline import load_recording
 from grader.recordings import framecache
 from grader.recordings.cloud import decode_cloud
 from grader.recordings.labels import label_points
-from grader.recordings.pointindex import PointIndex
 from grader.recordings.reader import read_clouds
 from grader.recordings.truth import load_truth
 
@@ -33,13 +32,11 @@ def test_frames_come_from_the_frame_cache_and_match_the_recording(tmp_path, monk
         assert np.array_equal(fr.cloud.rgb, c.rgb)
         pi, ci = label_points(c.xyz, fr.truth)
         assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
-        ix = PointIndex.build(c.xyz)
-        for f, a in ix.arrays().items():
-            assert np.array_equal(fr.point_index.arrays()[f], a), f
+        assert fr.point_index is None  # made by the first check that searches the cloud
     # A second load is served from the parsed cache, with the same contents.
     again = load_recording("rgbd_bag_2", path, truth_path, "/oakd/points", tmp_path / "frames")
     assert len(reads) == 1
     for a, b2 in zip(got.truth.frames, again.truth.frames):
         assert np.array_equal(a.cloud.xyz, b2.cloud.xyz, equal_nan=True)
         assert np.array_equal(a.plane_index, b2.plane_index)
-        assert np.array_equal(a.point_index.group, b2.point_index.group)
+        assert np.array_equal(a.cylinder_index, b2.cylinder_index)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from grader.checks.common import held, row_keys, sorted_unique
 from grader.evidence import FrameTruth, RecordingTruth
@@ -172,7 +173,10 @@ def test_label_prefilter_keeps_every_label():
     assert (want[1] >= 0).sum() > 1000  # the fixture does put points on the cylinders
 
 
-def test_parsed_cache_keeps_the_point_index(tmp_path: Path):
+def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path, monkeypatch):
+    from grader.checks.common import frame_index
+    from grader.recordings import pointindex
+
     rng = np.random.default_rng(9)
     xyz = _tricky_cloud(rng)
     tf = TruthFrame(123, [FLOOR], CYLS[:1])
@@ -183,16 +187,23 @@ def test_parsed_cache_keeps_the_point_index(tmp_path: Path):
     bag.mkdir()
     (bag / "metadata.yaml").write_text("x")
     save_parsed(rec, bag, "/t", None, tmp_path / "parsed")
-    back = load_parsed("r", bag, "/t", Truth([tf]), None, tmp_path / "parsed")
-    assert back is not None
-    fr = back.frames[0]
     want = PointIndex.build(xyz)
-    assert fr.point_index is not None
-    for f, a in want.arrays().items():
-        assert np.array_equal(fr.point_index.arrays()[f], a), f
-    assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
     q = xyz[[205, 301, 40]]
-    assert np.array_equal(fr.point_index.lookup(q).index, want.lookup(q).index)
+    # The first grade makes the index on its first search; the second reads it back.
+    for grade in range(2):
+        back = load_parsed("r", bag, "/t", Truth([tf]), None, tmp_path / "parsed")
+        assert back is not None
+        fr = back.frames[0]
+        assert fr.point_index is None  # nothing is made before a check asks
+        assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
+        ix = frame_index(fr)
+        assert not ix.made
+        assert np.array_equal(ix.lookup(q).index, want.lookup(q).index)
+        assert ix.made
+        for f, a in want.arrays().items():
+            assert np.array_equal(ix.arrays()[f], a), f
+        if grade == 0:
+            monkeypatch.setattr(pointindex, "_key_order", lambda k: pytest.fail("sorted again"))
 
 
 def _build_before(xyz: np.ndarray) -> dict[str, np.ndarray]:
@@ -384,3 +395,52 @@ def test_voxel_occupancy_and_box_rows_read_back_from_the_derived_store(tmp_path:
         np.save(f, np.array([1, 2], dtype=np.int64))
     assert [P._voxel_fit(q, input_box(frame(), lo, hi).xyz, v, {}, frame().store, (*lo, *hi))
             for v in (0.02, 0.05)] == fits[0]
+
+
+def test_box_first_match_agrees_with_a_whole_cloud_search():
+    """Rows searched among the box's rows, the rest among the whole cloud: the same answer.
+
+    Includes float64 rows just inside a face whose float32 rounding (the bits compared) is an
+    input row just outside it, rows exactly on faces, and input rows outside the box.
+    """
+    from grader.checks.common import BoxMatch, input_box, input_in_box, input_match
+    from grader.evidence import PublishedCloud
+
+    rng = np.random.default_rng(17)
+    xyz = _tricky_cloud(rng)
+    # x faces a hair inside float32 values: -1.0 and 0.9 (as float32) are just outside.
+    lo = np.array([-1.0 + 1e-12, -0.8, -1.2])
+    hi = np.array([float(np.float32(0.9)) - 1e-12, 1.1, 0.7])
+    c = float(np.float32(0.1))
+    xyz[3000] = [-1.0, c, c]
+    xyz[3001] = [np.float32(0.9), c, c]
+    xyz[3002] = [c, np.nextafter(np.float32(-0.8), np.float32(0)), c]  # one ulp inside a face
+    xyz[3003] = [c, c, np.nextafter(np.float32(0.7), np.float32(1))]  # one ulp past a face
+    ft = FrameTruth(0, 1, Cloud(xyz, None, 1, len(xyz), 1, "oak"), None)
+    box = input_box(ft, lo, hi)
+    assert not np.isin([3000, 3001, 3003], box.rows).any() and 3002 in box.rows
+    whole = PointIndex.build(xyz)
+    expect = input_in_box(ft, lo, hi)
+    queries = dict(_queries(xyz, rng))
+    queries["box rows, shuffled, some dropped"] = rng.permutation(box.xyz)[: len(box.rows) - 7]
+    queries["box rows and one outside"] = np.concatenate([box.xyz, xyz[[3001]]])
+    queries["inside in float64, outside in float32"] = np.array(
+        [[lo[0], c, c], [hi[0], c, c], [c, -0.8, c], [c, c, 0.7]])
+    queries["box rows"] = box.xyz.copy()
+    for name, q in queries.items():
+        q = _finite(q)
+        pc = PublishedCloud("/t", "oak", 1, len(q), 12, 12 * len(q), 12 * len(q), [],
+                            Cloud(q, None, 1, len(q), 1, "oak"))
+        m = input_match(ft, pc, box)
+        w = whole.lookup(q)
+        assert np.array_equal(m.found, w.found), name
+        assert np.array_equal(m.selected(), w.selected()), name
+        if isinstance(m, BoxMatch):
+            assert np.array_equal(m.index, w.index), name
+            sel = w.selected()
+            assert m.box_hits() == (int((sel & expect).sum()), int((sel & ~expect).sum())), name
+        else:  # a copy names each row itself, where a search names a duplicate's first copy
+            assert m.copy_of_hint and name == "box rows", name
+            assert np.array_equal(m.index, box.rows), name
+    # The first two are input rows outside the box, though inside it in float64.
+    assert whole.lookup(queries["inside in float64, outside in float32"]).found[:2].all()

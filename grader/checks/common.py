@@ -104,9 +104,9 @@ def take_rows(xyz: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def frame_index(ft: FrameTruth) -> PointIndex:
-    """The frame's input rows keyed by their bits (from the parsed cache, or built once)."""
+    """The frame's input rows keyed by their bits (from the parsed cache, or made on first use)."""
     if ft.point_index is None:
-        ft.point_index = PointIndex.build(ft.cloud.xyz)
+        ft.point_index = PointIndex.build(ft.cloud.xyz, ft.store)
     return ft.point_index
 
 
@@ -127,10 +127,16 @@ class BoxView:
         rows: Their cloud indices, ascending (finite rows only: NaN is outside every box).
         xyz: Their (M, 3) float32 points, ``cloud.xyz[rows]``: the box stage a correct node
             publishes, in the same order.
+        lo: The box's low corner.
+        hi: The box's high corner.
+        index: Those points keyed by their bits (:func:`box_index`), once made.
     """
 
     rows: np.ndarray
     xyz: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    index: PointIndex | None = None
 
 
 def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
@@ -149,7 +155,9 @@ def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
             rows = np.flatnonzero(in_box(xyz, lo, hi)).astype(np.int32)
             if ft.store is not None:
                 ft.store.put(name, rows)  # the next grade of this recording reads them
-        got = ft.derived[key] = BoxView(rows, take_rows(xyz, rows))
+        got = ft.derived[key] = BoxView(rows, take_rows(xyz, rows), np.asarray(key[1]),
+                                        np.asarray(key[2]))
+        got.index = PointIndex.build(got.xyz, ft.store, name + "-index")
     return got
 
 
@@ -165,14 +173,42 @@ def input_in_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return got
 
 
+@dataclass
+class BoxMatch(PointMatch):
+    """A match made box first: rows inside the box searched among the box's rows only.
+
+    An input row with a query row's bits lies inside the box exactly when the query row does
+    (the same bits pass the same test), and so do all its duplicates: a row inside the box is
+    found among the box's rows or nowhere, and only rows outside it need the whole cloud's
+    index. The answer is the one a whole-cloud search gives.
+    """
+
+    box: BoxView | None = None
+    inside: np.ndarray | None = None  # per query row: inside the box
+    inside_match: PointMatch | None = None  # the inside rows against the box's rows
+    outside_match: PointMatch | None = None  # the others against the whole cloud (None: none)
+
+    def box_hits(self) -> tuple[int, int]:
+        """``(inside, outside)``: input rows inside and outside the box the query holds.
+
+        What ``selected()`` counts on each side of the box, every copy of a duplicate counted.
+        """
+        assert self.inside_match is not None
+        inside = int(np.count_nonzero(self.inside_match.selected()))
+        out = self.outside_match
+        outside = int(np.count_nonzero(out.selected())) if out is not None and out.found.any() else 0
+        return inside, outside
+
+
 def input_match(ft: FrameTruth, pc: PublishedCloud, box: BoxView | None = None) -> PointMatch:
     """The finite rows of a published cloud matched to the frame's input rows, once.
 
     Args:
         ft: The input frame the cloud was published for.
         pc: The published cloud (decoded).
-        box: The input points inside the box, which the rows are likely copies of, in order
-            (only makes it faster).
+        box: The input points inside the box, which the rows are likely copies of, in order:
+            a copy is recognised with no search, and other rows inside the box are searched
+            among the box's rows (only makes it faster).
 
     Returns:
         The match of ``finite_points(pc.cloud.xyz)`` against the input.
@@ -182,9 +218,28 @@ def input_match(ft: FrameTruth, pc: PublishedCloud, box: BoxView | None = None) 
         assert pc.cloud is not None
         q = finite_points(pc.cloud.xyz)
         got = pc.derived[_match_key(ft)] = (
-            frame_index(ft).lookup(q) if box is None else
-            frame_index(ft).lookup(q, box.rows, box.xyz))
+            frame_index(ft).lookup(q) if box is None else _box_lookup(ft, q, box))
     return got
+
+
+def _box_lookup(ft: FrameTruth, q: np.ndarray, box: BoxView) -> PointMatch:
+    whole = frame_index(ft)
+    copy = whole.copy_match(q, box.rows, box.xyz)
+    if copy is not None:
+        return copy
+    assert box.index is not None
+    # Rows are compared as float32 bits, so the box is tested on the float32 rows too: a
+    # float64 row inside the box may round to an input row just outside it.
+    inside = in_box(np.asarray(q, dtype=np.float32), box.lo, box.hi)
+    index = np.full(len(q), -1, dtype=np.int64)
+    m_in = box.index.lookup(take_rows(q, inside))
+    index[inside] = np.where(m_in.index >= 0, box.rows[np.maximum(m_in.index, 0)], -1)
+    m_out = None
+    if not inside.all():
+        m_out = whole.lookup(take_rows(q, ~inside))
+        index[~inside] = m_out.index
+    return BoxMatch(whole, index, None, box=box, inside=inside,
+                    inside_match=m_in, outside_match=m_out)
 
 
 def _match_key(ft: FrameTruth) -> tuple[str, int]:

@@ -10,6 +10,8 @@ from grader.checks.base import CheckContext, CheckResult, register
 from grader.checks.common import (
     SKELETON_BOX,
     SKELETON_VOXEL,
+    BoxMatch,
+    BoxView,
     cloud_topics,
     config_box,
     config_voxel,
@@ -29,6 +31,7 @@ from grader.checks.common import (
 from grader.checks.timing import ros_time, simulate_playback
 from grader.evidence import ProbeSpec
 from grader.recordings.derivedcache import FrameStore, store_key
+from grader.recordings.pointindex import PointMatch
 
 BOX_METHODS = [
     "box_filter",
@@ -194,15 +197,14 @@ def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
             if match.copy_of_hint:
                 stats["exact"] += 1  # the box's rows themselves
                 continue
-            got = match.selected()
-            expect = input_in_box(src, lo, hi)
-            ok, _ = _got_match(got, expect, n_q - int(got.sum()))
+            held_in, held_all = _box_hits(src, match, box, lo, hi)
+            expect = len(box.rows)
+            # Exact: nothing foreign, every point inside kept, none outside (what _got_match
+            # says of the same counts).
+            ok = held_all >= n_q and held_in == expect and held_all == held_in
             if not ok:
                 # A tolerance of one point in a thousand absorbs points exactly on a face.
-                inside = int((got & expect).sum())
-                ok = abs(n_q - int(expect.sum())) <= max(
-                    1, 0.001 * n_q
-                ) and inside >= 0.999 * int(expect.sum())
+                ok = abs(n_q - expect) <= max(1, 0.001 * n_q) and held_in >= 0.999 * expect
             stats["exact"] += int(ok)
     lines = []
     passed = False
@@ -228,6 +230,20 @@ def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
             + "."
         )
     return passed, lines, per_topic
+
+
+def _box_hits(src, match: PointMatch, box: BoxView, lo: np.ndarray, hi: np.ndarray
+              ) -> tuple[int, int]:
+    """``(inside, all)``: the input rows a selection holds inside the box, and in all.
+
+    Each copy of a duplicated input row counts. A box-first match counts each side of the box
+    on its own; any other match is counted over the whole cloud's rows.
+    """
+    if isinstance(match, BoxMatch) and match.box is box:
+        inside, outside = match.box_hits()
+        return inside, inside + outside
+    got = match.selected()
+    return int((got & input_in_box(src, lo, hi)).sum()), int(got.sum())
 
 
 def _box_probe(ctx: CheckContext, lo, hi, res: CheckResult) -> tuple[bool, str]:

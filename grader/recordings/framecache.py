@@ -5,8 +5,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import queue
 import shutil
 import tempfile
+import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,7 +19,7 @@ from grader.recordings.model import DEFAULT_TOPIC, CloudMessage, Field
 from grader.recordings.reader import read_clouds
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
 
 FORMAT = "frame-cache/1"
 INDEX = "index.json"
@@ -91,6 +93,7 @@ def write_frame_inputs(
     dest_dir: Path | str,
     topic: str = DEFAULT_TOPIC,
     max_frames: int | None = None,
+    on_frame: Callable[[CloudMessage], None] | None = None,
 ) -> list[dict]:
     """Write each frame as ``NNNN.json`` + ``NNNN.npy`` and an ``index.json``, once.
 
@@ -104,6 +107,9 @@ def write_frame_inputs(
         dest_dir: The cache folder for this recording.
         topic: The cloud topic.
         max_frames: Keep only the first this many frames.
+        on_frame: Called with each message once it is written (not when the cache is reused),
+            so a caller can decode it while the next is decompressed; an exception it raises
+            stops the writing and is raised here.
 
     Returns:
         The index's frame entries: ``index``, ``stamp_ns``, ``json``, ``npy``, ``nbytes``.
@@ -139,6 +145,8 @@ def write_frame_inputs(
                     "nbytes": int(msg.nbytes),
                 }
             )
+            if on_frame is not None:
+                on_frame(msg)
             del msg
         index = {"format": FORMAT, "source": fp, "topic": topic, "complete": True, "frames": frames}
         (tmp / INDEX).write_text(json.dumps(index, indent=1))
@@ -244,11 +252,99 @@ def iter_frame_inputs(cache_dir: Path | str) -> Iterator[CloudMessage]:
         yield read_frame_input(cache_dir, int(entry["index"]), mmap=True)
 
 
+def cache_dir_for(
+    recording_path: Path | str,
+    cache_root: Path | str,
+    topic: str = DEFAULT_TOPIC,
+    max_frames: int | None = None,
+) -> Path:
+    """The cache folder of a recording (written or not): ``cache_root / <sha256>``."""
+    return Path(cache_root) / cache_key(fingerprint(recording_path, topic, max_frames))
+
+
+class _Stopped(Exception):
+    """The reader of :func:`iter_cached_frames` went away: stop writing."""
+
+
+_END = object()
+
+
+def iter_cached_frames(
+    recording_path: Path | str,
+    cache_root: Path | str,
+    topic: str = DEFAULT_TOPIC,
+    max_frames: int | None = None,
+) -> Iterator[CloudMessage]:
+    """Yield a recording's frames in order, writing its frame cache first if needed.
+
+    A complete cache is read memory-mapped. Otherwise a background thread writes it, and each
+    frame is yielded as soon as it is written while the thread decompresses the next: on two
+    cores decoding a frame overlaps reading the next (decompression and file writes release
+    the GIL). At most two written frames wait for the reader. The cache is complete when the
+    iteration is; a reader that stops early stops the writing, and no cache is left.
+
+    Args:
+        recording_path: The recording.
+        cache_root: Where cache folders live (see :func:`cached_frames`).
+        topic: The cloud topic.
+        max_frames: Keep only the first this many frames.
+
+    Yields:
+        Messages (``data`` a 1-D uint8 array).
+
+    Raises:
+        RecordingError: The recording cannot be read.
+    """
+    dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
+    doc = _load_index(dest)
+    if doc is not None and doc.get("source") == fingerprint(recording_path, topic, max_frames):
+        yield from iter_frame_inputs(dest)
+        return
+    ready: queue.Queue = queue.Queue(maxsize=2)
+    stop = threading.Event()
+    failure: list[BaseException] = []
+
+    def hand_over(item: object) -> None:
+        while not stop.is_set():
+            try:
+                ready.put(item, timeout=0.2)
+                return
+            except queue.Full:
+                continue
+        raise _Stopped
+
+    def write() -> None:
+        try:
+            write_frame_inputs(recording_path, dest, topic, max_frames, hand_over)
+        except BaseException as exc:  # handed to the reader's thread, raised there
+            failure.append(exc)
+        try:
+            hand_over(_END)
+        except _Stopped:
+            pass
+
+    writer = threading.Thread(target=write, name="frame-cache", daemon=True)
+    writer.start()
+    handed = 0
+    try:
+        while (item := ready.get()) is not _END:
+            handed += 1
+            yield item  # type: ignore[misc]
+    finally:
+        stop.set()
+        writer.join()
+    if failure and not isinstance(failure[0], _Stopped):
+        raise failure[0]
+    if handed == 0:  # another process completed the cache first (or it holds no frame)
+        yield from iter_frame_inputs(dest)
+
+
 def cached_frames(
     recording_path: Path | str,
     cache_root: Path | str,
     topic: str = DEFAULT_TOPIC,
     max_frames: int | None = None,
+    on_frame: Callable[[CloudMessage], None] | None = None,
 ) -> Path:
     """Return the (complete) cache folder of a recording, writing it first if needed.
 
@@ -257,6 +353,7 @@ def cached_frames(
         cache_root: Where cache folders live; each is named by the sha256 of the fingerprint.
         topic: The cloud topic.
         max_frames: Keep only the first this many frames.
+        on_frame: As :func:`write_frame_inputs` takes it.
 
     Returns:
         ``cache_root / <sha256>``.
@@ -264,6 +361,6 @@ def cached_frames(
     Raises:
         RecordingError: The recording cannot be read.
     """
-    dest = Path(cache_root) / cache_key(fingerprint(recording_path, topic, max_frames))
-    write_frame_inputs(recording_path, dest, topic, max_frames)
+    dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
+    write_frame_inputs(recording_path, dest, topic, max_frames, on_frame)
     return dest

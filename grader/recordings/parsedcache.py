@@ -20,11 +20,10 @@ from grader.evidence import FrameTruth, RecordingTruth
 from grader.recordings.derivedcache import FrameStore
 from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud
-from grader.recordings.pointindex import FIELDS, PointIndex
 from grader.recordings.truth import Truth
 from grader.recordings.truthfix import fix_path_for
 
-FORMAT = "parsed-cache/2"
+FORMAT = "parsed-cache/3"
 META = "meta.json"
 DERIVED = "derived"  # the checks' per-frame arrays (derivedcache), added by later grades
 
@@ -73,9 +72,8 @@ def load_parsed(
             cloud = Cloud(xyz, rgb, m["height"], m["width"], m["stamp_ns"], m["frame_id"])
             plane = arr(f"plane{i}") if m["labels"] else None
             cyl = arr(f"cyl{i}") if m["labels"] else None
-            index = PointIndex.from_arrays({f: arr(f"{f}{i}") for f in FIELDS}, xyz)
             frames.append(FrameTruth(m["index"], m["stamp_ns"], cloud,
-                                     by_stamp.get(m["stamp_ns"]), plane, cyl, index,
+                                     by_stamp.get(m["stamp_ns"]), plane, cyl,
                                      store=FrameStore(folder / DERIVED, i)))
     except (OSError, ValueError, KeyError, TypeError):
         return None
@@ -83,11 +81,12 @@ def load_parsed(
 
 
 def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | None, root: Path) -> None:
-    """Store a decoded recording, with each frame's point index (built here when missing).
+    """Store a decoded recording: each frame's cloud and point labels.
 
     The folder is written privately and renamed into place, so a reader never sees half of
     it; when concurrent batch children race, the first rename wins. Each frame is given its
-    derived store there, so what this grade's checks derive serves the next grade too.
+    derived store there, so what this grade's checks derive (point indexes among them) serves
+    the next grade too.
     """
     root.mkdir(parents=True, exist_ok=True)
     dest = root / _key(path, topic, truth_path)
@@ -95,9 +94,7 @@ def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | 
     try:
         metas = []
         for i, fr in enumerate(rec.frames):
-            if fr.point_index is None:
-                fr.point_index = PointIndex.build(fr.cloud.xyz)
-            arrays = {"xyz": fr.cloud.xyz, **fr.point_index.arrays()}
+            arrays = {"xyz": fr.cloud.xyz}
             if fr.cloud.rgb is not None:
                 arrays["rgb"] = fr.cloud.rgb
             labels = fr.plane_index is not None and fr.cylinder_index is not None

@@ -9,8 +9,12 @@ operation over float rows per check and topic.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from grader.recordings.derivedcache import FrameStore
 
 # Arrays a PointIndex is stored as (parsed cache) and rebuilt from.
 FIELDS = ("keys", "first", "group", "rows")
@@ -98,9 +102,13 @@ def _bits(xyz: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a).view(np.uint32)
 
 
-@dataclass
 class PointIndex:
-    """The finite rows of one organized cloud, keyed by their bits.
+    """The finite rows of one organized cloud, keyed by their bits, made when first asked for.
+
+    Sorting a 1280x720 cloud's keys costs about as much as decoding it, and most grades never
+    search the whole cloud (a box-stage copy is recognised without a search, and stage clouds
+    inside the box are searched among the box's rows): the rows and the sorted keys are each
+    made on first use, and kept in ``store`` (when given) for the next grade.
 
     Attributes:
         keys: Sorted unique row keys of the finite rows.
@@ -110,20 +118,84 @@ class PointIndex:
         xyz: The cloud's (N, 3) float32 points (not stored: the cloud holds them).
     """
 
-    keys: np.ndarray
-    first: np.ndarray
-    group: np.ndarray
-    rows: np.ndarray
-    xyz: np.ndarray
+    def __init__(
+        self,
+        keys: np.ndarray | None,
+        first: np.ndarray | None,
+        group: np.ndarray | None,
+        rows: np.ndarray | None,
+        xyz: np.ndarray,
+        store: FrameStore | None = None,
+        name: str = "index",
+    ) -> None:
+        """Args: the arrays (None: made when first used); store: where made ones are kept."""
+        self.xyz = xyz
+        self._rows = rows
+        self._sorted = None if keys is None or first is None or group is None else (
+            keys, first, group)
+        self.store = store
+        self.name = name
 
     @classmethod
-    def build(cls, xyz: np.ndarray) -> PointIndex:
-        """Index the finite rows of ``xyz`` ((N, 3) float32, NaN rows allowed)."""
-        xyz = np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3)
-        rows = np.flatnonzero(finite_rows(xyz)).astype(np.int32)
+    def build(cls, xyz: np.ndarray, store: FrameStore | None = None,
+              name: str = "index") -> PointIndex:
+        """The index of ``xyz`` ((N, 3) float32, NaN rows allowed); its arrays come on first use.
+
+        Args:
+            xyz: The cloud's points.
+            store: Where the arrays are read from when kept there, and kept once made.
+            name: Their name prefix in ``store`` (the caller's key for this cloud).
+
+        Returns:
+            The index.
+        """
+        return cls(None, None, None, None,
+                   np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3), store, name)
+
+    @property
+    def made(self) -> bool:
+        """Whether the sorted keys exist (a search has needed them)."""
+        return self._sorted is not None
+
+    @property
+    def rows(self) -> np.ndarray:
+        if self._rows is None:
+            got = self._kept("rows", np.int32, len(self.xyz))
+            self._rows = got if got is not None else np.flatnonzero(
+                finite_rows(self.xyz)).astype(np.int32)
+        return self._rows
+
+    @property
+    def keys(self) -> np.ndarray:
+        return self._sort()[0]
+
+    @property
+    def first(self) -> np.ndarray:
+        return self._sort()[1]
+
+    @property
+    def group(self) -> np.ndarray:
+        return self._sort()[2]
+
+    def _kept(self, field: str, dtype: type, limit: int) -> np.ndarray | None:
+        if self.store is None:
+            return None
+        a = self.store.get(f"{self.name}-{field}")
+        return a if a is not None and a.dtype == dtype and a.ndim == 1 and len(a) <= limit else None
+
+    def _sort(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._sorted is not None:
+            return self._sorted
+        n = len(self.xyz)
+        kept = [self._kept(f, t, n) for f, t in (("keys", np.uint64), ("first", np.int32),
+                                                 ("group", np.int32))]
+        if all(a is not None for a in kept) and len(kept[2]) == len(self.rows):
+            self._sorted = (kept[0], kept[1], kept[2])
+            return self._sorted
+        rows = self.rows
         # Keys of every row, then of the finite ones: mixing contiguous columns and one
         # ascending gather beats gathering three columns first.
-        bits = xyz.view(np.uint32)
+        bits = self.xyz.view(np.uint32)
         k = _mix(bits[:, 0], bits[:, 1], bits[:, 2])[rows]
         order = _key_order(k)
         ks = k[order]
@@ -134,7 +206,11 @@ class PointIndex:
         group[order] = np.cumsum(new, dtype=np.int32) - 1
         # One representative row per key: the first in cloud order (ties sort by position).
         first = rows[order[new]]
-        return cls(keys, first, group, rows, xyz)
+        self._sorted = (keys, first, group)
+        if self.store is not None:  # the next grade of this recording reads them
+            for f, a in (("rows", rows), ("keys", keys), ("first", first), ("group", group)):
+                self.store.put(f"{self.name}-{f}", a)
+        return self._sorted
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], xyz: np.ndarray) -> PointIndex:
@@ -142,8 +218,22 @@ class PointIndex:
         return cls(*(np.asarray(arrays[f]) for f in FIELDS), xyz=np.asarray(xyz))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays that define the index (everything but the cloud)."""
+        """The arrays that define the index (everything but the cloud; made if need be)."""
         return {f: getattr(self, f) for f in FIELDS}
+
+    def copy_match(
+        self, q: np.ndarray, hint: np.ndarray, hint_xyz: np.ndarray | None = None
+    ) -> PointMatch | None:
+        """The match of ``q`` when it is the rows ``hint`` bit for bit and in order, else None.
+
+        One comparison, no search, and no index made: a correct node's box stage is this.
+        """
+        if len(hint) != len(q) or not np.array_equal(
+            _bits(q), _bits(self.xyz[hint] if hint_xyz is None else hint_xyz)
+        ):
+            return None
+        # The keys' positions are found only if asked for (most callers never ask).
+        return PointMatch(self, np.asarray(hint, dtype=np.int64), None, copy_of_hint=True)
 
     def lookup(
         self, q: np.ndarray, hint: np.ndarray | None = None, hint_xyz: np.ndarray | None = None
@@ -161,12 +251,11 @@ class PointIndex:
             The match: per row its cloud index (-1: not an input row); where the cloud holds
             duplicate rows, any one of them.
         """
+        if hint is not None:
+            copy = self.copy_match(q, hint, hint_xyz)
+            if copy is not None:
+                return copy
         qb = _bits(q)
-        if hint is not None and len(hint) == len(qb) and np.array_equal(
-            qb, _bits(self.xyz[hint] if hint_xyz is None else hint_xyz)
-        ):
-            # The keys' positions are found only if asked for (most callers never ask).
-            return PointMatch(self, np.asarray(hint, dtype=np.int64), None, copy_of_hint=True)
         index = np.full(len(qb), -1, dtype=np.int64)
         keypos = np.full(len(qb), -1, dtype=np.int64)
         if len(qb) == 0 or len(self.keys) == 0:
@@ -198,7 +287,10 @@ class PointMatch:
     def keypos(self) -> np.ndarray:
         """Per query row, its key's position in ``where.keys`` (-1: not an input row)."""
         if self._keypos is None:
-            self._keypos = self.where.group[np.searchsorted(self.where.rows, self.index)]
+            found = self.index >= 0
+            at = np.searchsorted(self.where.rows, self.index[found])
+            self._keypos = np.full(len(self.index), -1, dtype=np.int64)
+            self._keypos[found] = self.where.group[at]
         return self._keypos
 
     @property
