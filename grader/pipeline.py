@@ -224,7 +224,7 @@ class Pipeline:
         self._timed("decode", t0)
 
     def timing_frames(self) -> Path | None:
-        from grader.recordings.framecache import cached_frames
+        from grader.recordings.framecache import cached_frames, complete_cache
         from grader.recordings.generate import ensure_full
 
         timing = self.rubric.timing
@@ -235,7 +235,10 @@ class Pipeline:
         self.progress.step("timing", f"full-resolution {name}")
         path = ensure_full(name)
         nframes = int(timing.get("frames", 8))
-        frames_dir = cached_frames(path, _frame_root(self.opts), self.rubric.topic)
+        root, topic = _frame_root(self.opts), self.rubric.topic
+        # The whole recording's cache when a graded recording wrote it, else only the frames
+        # timed (the rest would be decompressed and written for nothing).
+        frames_dir = complete_cache(path, root, topic) or cached_frames(path, root, topic, nframes)
         # The cached frame headers hold the stamps: no need to decompress the clouds again.
         stamps = []
         for header in sorted(frames_dir.glob("[0-9]*.json"))[:nframes]:

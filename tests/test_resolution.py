@@ -45,3 +45,24 @@ def test_default_is_the_1280x720_copy_rendered_into_the_cache() -> None:
     assert small.parent == recordings_dir() and small_truth.is_file()
     assert _size(small) == (320, 180)
 
+
+
+def test_timing_frames_cache_only_the_frames_timed_unless_the_whole_is_cached(tmp_path: Path):
+    import dataclasses
+
+    from grader.pipeline import Pipeline, load_recording
+    from grader.recordings.framecache import complete_cache
+
+    rubric = load_rubric()
+    rubric = dataclasses.replace(rubric, timing={**rubric.timing, "frames": 2})
+    root = tmp_path / "frames"
+    opts = SimpleNamespace(rubric=rubric, frame_cache=root)
+    path = ensure_full("rgbd_bag_1")
+    got = Pipeline(opts, tmp_path, Progress(io.StringIO()), {}).timing_frames()
+    assert got is not None and sorted(p.name for p in got.glob("[0-9]*.npy")) == [
+        "0000.npy", "0001.npy"]
+    assert complete_cache(path, root, rubric.topic) is None  # the whole was not written
+    # A grade that graded the recording wrote it whole: timing reads that cache.
+    whole = load_recording("rgbd_bag_1", path, None, rubric.topic, root).frames_dir
+    p = Pipeline(opts, tmp_path, Progress(io.StringIO()), {})
+    assert p.timing_frames() == whole and len(p.timing_stamps) == 2

@@ -262,6 +262,19 @@ def cache_dir_for(
     return Path(cache_root) / cache_key(fingerprint(recording_path, topic, max_frames))
 
 
+def complete_cache(
+    recording_path: Path | str,
+    cache_root: Path | str,
+    topic: str = DEFAULT_TOPIC,
+    max_frames: int | None = None,
+) -> Path | None:
+    """The recording's cache folder when it is complete and current, else None (nothing written)."""
+    dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
+    doc = _load_index(dest)
+    ok = doc is not None and doc.get("source") == fingerprint(recording_path, topic, max_frames)
+    return dest if ok else None
+
+
 class _Stopped(Exception):
     """The reader of :func:`iter_cached_frames` went away: stop writing."""
 
@@ -296,8 +309,7 @@ def iter_cached_frames(
         RecordingError: The recording cannot be read.
     """
     dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
-    doc = _load_index(dest)
-    if doc is not None and doc.get("source") == fingerprint(recording_path, topic, max_frames):
+    if complete_cache(recording_path, cache_root, topic, max_frames) is not None:
         yield from iter_frame_inputs(dest)
         return
     ready: queue.Queue = queue.Queue(maxsize=2)
