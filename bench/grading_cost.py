@@ -171,12 +171,39 @@ def _full_bags(names: list[str] | None, cache: Path) -> Path:
     return out
 
 
-def _grade(code: Path, sub: Path, bags: Path, frame_cache: Path, out: Path) -> dict:
+def _python_for(code: Path, tmp: Path) -> str:
+    """A Python that imports ``grader`` from ``code``, in the grader and in its workers.
+
+    ``PYTHONPATH`` alone reaches only the grading process: the sandbox scrubs the worker's
+    environment, so its worker would import the installed grader. A venv whose path file puts
+    ``code`` before this environment's packages serves both (workers run ``sys.executable``).
+    """
+    if code.resolve() == REPO:
+        return sys.executable
+    import site
+    import sysconfig
+
+    venv = tmp / f"venv-{code.name}"
+    if not (venv / "bin" / "python").exists():
+        subprocess.run([getattr(sys, "_base_executable", sys.executable), "-m", "venv",
+                        "--without-pip", str(venv)], check=True)
+        purelib = subprocess.run(
+            [str(venv / "bin" / "python"), "-c",
+             "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            check=True, capture_output=True, text=True).stdout.strip()
+        ours = [p for p in site.getsitepackages() if Path(p).is_dir()]
+        ours.append(sysconfig.get_paths()["purelib"])
+        (Path(purelib) / "_bench_code.pth").write_text(
+            "\n".join([str(code.resolve()), *dict.fromkeys(ours)]) + "\n")
+    return str(venv / "bin" / "python")
+
+
+def _grade(code: Path, sub: Path, bags: Path, frame_cache: Path, out: Path, python: str) -> dict:
     """One ``grader run`` with the code in ``code``, timed by :func:`_driver`."""
     fd, tmp = tempfile.mkstemp(suffix=".json")
     os.close(fd)
     env = os.environ | {"PYTHONPATH": str(code)}
-    cmd = [sys.executable, str(Path(__file__).resolve()), "_driver", tmp, "run", str(sub),
+    cmd = [python, str(Path(__file__).resolve()), "_driver", tmp, "run", str(sub),
            "--out", str(out), "--bags", str(bags), "--frame-cache", str(frame_cache)]
     p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=code)
     try:
@@ -273,7 +300,8 @@ def main(argv: list[str] | None = None) -> int:
                     if phase == "cold":
                         shutil.rmtree(caches[c], ignore_errors=True)
                     key = f"{c} {phase}" if len(codes) > 1 else phase
-                    runs[key] = _grade(code, sub, bags, caches[c], tmp / "out" / key / name)
+                    runs[key] = _grade(code, sub, bags, caches[c], tmp / "out" / key / name,
+                                       _python_for(code, tmp))
                     print(f"{name} {key}: {runs[key]['seconds']['total']:.1f} s, "
                           f"score {runs[key]['score']}",
                           file=sys.stderr, flush=True)

@@ -89,7 +89,7 @@ def load_recording(
     from grader.recordings.cloud import decode_cloud
     from grader.recordings.framecache import cache_dir_for, cached_frames, iter_cached_frames
     from grader.recordings.labels import label_points
-    from grader.recordings.parsedcache import load_parsed, parsed_root, save_parsed
+    from grader.recordings.parsedcache import ParsedWriter, load_parsed, parsed_root
     from grader.recordings.truthfix import load_fixed_truth
 
     truth, fix = load_fixed_truth(truth_path) if truth_path else (None, None)
@@ -98,24 +98,30 @@ def load_recording(
         return GradedRecording(cached, cached_frames(path, frame_root, topic), fix)
     by_stamp = truth.by_stamp() if truth else {}
     frames = []
-    # Each message is decoded as the frame cache is written (the next one decompressing
-    # meanwhile), or from the cache when it exists: the recording is decompressed once.
-    for msg in iter_cached_frames(path, frame_root, topic):
-        cloud = decode_cloud(msg)
-        tf = by_stamp.get(msg.stamp_ns)
-        plane_idx = cyl_idx = None
-        t0 = time.monotonic()
-        if tf is not None:
-            plane_idx, cyl_idx = label_points(cloud.xyz, tf)
-        if seconds is not None:
-            seconds["labels"] = round(seconds.get("labels", 0.0) + time.monotonic() - t0, 4)
-        # No point index here: most grades never search the whole cloud, so a check makes it
-        # on first use (checks.common.frame_index) and the derived cache keeps it.
-        frames.append(FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx))
-        if progress is not None:  # (task, done, total): frames decoded so far
-            progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
-    rec = RecordingTruth(name, str(path), frames)
-    save_parsed(rec, path, topic, truth_path, parsed_root(frame_root))
+    writer = ParsedWriter(path, topic, truth_path, parsed_root(frame_root))
+    try:
+        # Each message is decoded as the frame cache is written (the next one decompressing
+        # meanwhile), or from the cache when it exists: the recording is decompressed once.
+        for msg in iter_cached_frames(path, frame_root, topic):
+            cloud = decode_cloud(msg)
+            tf = by_stamp.get(msg.stamp_ns)
+            plane_idx = cyl_idx = None
+            t0 = time.monotonic()
+            if tf is not None:
+                plane_idx, cyl_idx = label_points(cloud.xyz, tf)
+            if seconds is not None:
+                seconds["labels"] = round(seconds.get("labels", 0.0) + time.monotonic() - t0, 4)
+            # No point index here: most grades never search the whole cloud, so a check makes
+            # it on first use (checks.common.frame_index) and the derived cache keeps it.
+            fr = FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx)
+            frames.append(fr)
+            writer.add(fr)
+            if progress is not None:  # (task, done, total): frames decoded so far
+                progress(f"decode {name}", len(frames), len(truth.frames) if truth else 0)
+        rec = RecordingTruth(name, str(path), frames)
+        writer.finish(rec)
+    finally:
+        writer.discard()
     return GradedRecording(rec, cache_dir_for(path, frame_root, topic), fix)
 
 

@@ -157,7 +157,7 @@ def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
                 ft.store.put(name, rows)  # the next grade of this recording reads them
         got = ft.derived[key] = BoxView(rows, take_rows(xyz, rows), np.asarray(key[1]),
                                         np.asarray(key[2]))
-        got.index = PointIndex.build(got.xyz, ft.store, name + "-index")
+        got.index = PointIndex.build(got.xyz, ft.store, name + "-index", all_finite=True)
     return got
 
 

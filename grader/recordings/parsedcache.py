@@ -80,39 +80,66 @@ def load_parsed(
     return RecordingTruth(name, str(path), frames)
 
 
-def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | None, root: Path) -> None:
-    """Store a decoded recording: each frame's cloud and point labels.
+class ParsedWriter:
+    """Writes a decoded recording into the parsed cache frame by frame; installed whole at the end.
 
-    The folder is written privately and renamed into place, so a reader never sees half of
-    it; when concurrent batch children race, the first rename wins. Each frame is given its
-    derived store there, so what this grade's checks derive (point indexes among them) serves
-    the next grade too.
+    Frames are written as they are decoded (on a cold grade the decoding thread waits for
+    decompression anyway), into a private folder renamed into place by :meth:`finish`, so a
+    reader never sees half of it; when concurrent batch children race, the first rename wins.
     """
-    root.mkdir(parents=True, exist_ok=True)
-    dest = root / _key(path, topic, truth_path)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".part", dir=root))
-    try:
-        metas = []
-        for i, fr in enumerate(rec.frames):
-            arrays = {"xyz": fr.cloud.xyz}
-            if fr.cloud.rgb is not None:
-                arrays["rgb"] = fr.cloud.rgb
-            labels = fr.plane_index is not None and fr.cylinder_index is not None
-            if labels:
-                arrays["plane"] = fr.plane_index
-                arrays["cyl"] = fr.cylinder_index
-            for n, a in arrays.items():
-                np.save(tmp / f"{n}{i}.npy", np.ascontiguousarray(a), allow_pickle=False)
-            metas.append({"index": fr.index, "stamp_ns": fr.stamp_ns, "height": fr.cloud.height,
-                          "width": fr.cloud.width, "frame_id": fr.cloud.frame_id,
-                          "has_rgb": fr.cloud.rgb is not None, "labels": labels})
-        (tmp / META).write_text(json.dumps({"format": FORMAT, "frames": metas}), "utf-8")
+
+    def __init__(self, path: Path, topic: str, truth_path: Path | None, root: Path) -> None:
+        """Args: the recording, its topic and truth file (they key the folder); the cache root."""
+        root.mkdir(parents=True, exist_ok=True)
+        self.dest = root / _key(path, topic, truth_path)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.", suffix=".part", dir=root))
+        self.metas: list[dict] = []
+
+    def add(self, fr: FrameTruth) -> None:
+        """Write one frame's cloud and point labels (frames in recording order)."""
+        i = len(self.metas)
+        arrays = {"xyz": fr.cloud.xyz}
+        if fr.cloud.rgb is not None:
+            arrays["rgb"] = fr.cloud.rgb
+        labels = fr.plane_index is not None and fr.cylinder_index is not None
+        if labels:
+            arrays["plane"] = fr.plane_index
+            arrays["cyl"] = fr.cylinder_index
+        for n, a in arrays.items():
+            np.save(self.tmp / f"{n}{i}.npy", np.ascontiguousarray(a), allow_pickle=False)
+        self.metas.append({"index": fr.index, "stamp_ns": fr.stamp_ns, "height": fr.cloud.height,
+                           "width": fr.cloud.width, "frame_id": fr.cloud.frame_id,
+                           "has_rgb": fr.cloud.rgb is not None, "labels": labels})
+
+    def finish(self, rec: RecordingTruth) -> None:
+        """Install the folder and give each frame of ``rec`` its derived store there.
+
+        What this grade's checks derive (point indexes among them) then serves the next grade.
+        """
         try:
-            os.rename(tmp, dest)
-        except OSError:  # another grade stored it first: keep that one
-            pass
-        if dest.is_dir():
-            for i, fr in enumerate(rec.frames):
-                fr.store = FrameStore(dest / DERIVED, i)
+            (self.tmp / META).write_text(json.dumps({"format": FORMAT, "frames": self.metas}),
+                                         "utf-8")
+            try:
+                os.rename(self.tmp, self.dest)
+            except OSError:  # another grade stored it first: keep that one
+                pass
+            if self.dest.is_dir():
+                for i, fr in enumerate(rec.frames):
+                    fr.store = FrameStore(self.dest / DERIVED, i)
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        """Drop what was written and not installed (nothing, after :meth:`finish`)."""
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def save_parsed(rec: RecordingTruth, path: Path, topic: str, truth_path: Path | None, root: Path) -> None:
+    """Store a decoded recording: each frame's cloud and point labels (see :class:`ParsedWriter`)."""
+    writer = ParsedWriter(path, topic, truth_path, root)
+    try:
+        for fr in rec.frames:
+            writer.add(fr)
+        writer.finish(rec)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        writer.discard()

@@ -138,19 +138,21 @@ class PointIndex:
 
     @classmethod
     def build(cls, xyz: np.ndarray, store: FrameStore | None = None,
-              name: str = "index") -> PointIndex:
+              name: str = "index", all_finite: bool = False) -> PointIndex:
         """The index of ``xyz`` ((N, 3) float32, NaN rows allowed); its arrays come on first use.
 
         Args:
             xyz: The cloud's points.
             store: Where the arrays are read from when kept there, and kept once made.
             name: Their name prefix in ``store`` (the caller's key for this cloud).
+            all_finite: The caller knows every row is finite (e.g. the rows inside a box).
 
         Returns:
             The index.
         """
-        return cls(None, None, None, None,
-                   np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3), store, name)
+        xyz = np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3)
+        rows = np.arange(len(xyz), dtype=np.int32) if all_finite else None
+        return cls(None, None, None, rows, xyz, store, name)
 
     @property
     def made(self) -> bool:
