@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from grader.checks.common import held, row_keys, sorted_unique
 from grader.evidence import FrameTruth, RecordingTruth
@@ -173,9 +172,8 @@ def test_label_prefilter_keeps_every_label():
     assert (want[1] >= 0).sum() > 1000  # the fixture does put points on the cylinders
 
 
-def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path, monkeypatch):
+def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path):
     from grader.checks.common import frame_index
-    from grader.recordings import pointindex
 
     rng = np.random.default_rng(9)
     xyz = _tricky_cloud(rng)
@@ -202,8 +200,8 @@ def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path, monkeypatc
         assert ix.made
         for f, a in want.arrays().items():
             assert np.array_equal(ix.arrays()[f], a), f
-        if grade == 0:
-            monkeypatch.setattr(pointindex, "_key_order", lambda k: pytest.fail("sorted again"))
+            # Made by the first grade; mapped from the derived cache by the second.
+            assert ix.arrays()[f].flags.owndata == (grade == 0), (grade, f)
 
 
 def _build_before(xyz: np.ndarray) -> dict[str, np.ndarray]:

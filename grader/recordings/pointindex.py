@@ -163,8 +163,11 @@ class PointIndex:
     def rows(self) -> np.ndarray:
         if self._rows is None:
             got = self._kept("rows", np.int32, len(self.xyz))
-            self._rows = got if got is not None else np.flatnonzero(
-                finite_rows(self.xyz)).astype(np.int32)
+            if got is None:
+                got = np.flatnonzero(finite_rows(self.xyz)).astype(np.int32)
+                if self.store is not None:  # e.g. the report's count of input points
+                    self.store.put(f"{self.name}-rows", got)
+            self._rows = got
         return self._rows
 
     @property
@@ -210,7 +213,7 @@ class PointIndex:
         first = rows[order[new]]
         self._sorted = (keys, first, group)
         if self.store is not None:  # the next grade of this recording reads them
-            for f, a in (("rows", rows), ("keys", keys), ("first", first), ("group", group)):
+            for f, a in (("keys", keys), ("first", first), ("group", group)):
                 self.store.put(f"{self.name}-{f}", a)
         return self._sorted
 
@@ -264,12 +267,19 @@ class PointIndex:
             return PointMatch(self, index, keypos)
         kq = row_keys(q)
         # Sorted needles: a merge-like scan, several times faster than random probes.
-        order = np.argsort(kq)
-        pos = np.minimum(np.searchsorted(self.keys, kq[order]), len(self.keys) - 1)
-        hit = self.keys[pos] == kq[order]
+        order = _key_order(kq)
+        ks = kq[order]
+        pos = np.searchsorted(self.keys, ks)
+        np.minimum(pos, len(self.keys) - 1, out=pos)
+        hit = self.keys[pos] == ks
         cand = np.where(hit, self.first[pos], 0).astype(np.int64)
         # Verify the bits: a hash collision must not pass a foreign row as an input row.
-        same = hit & (self.xyz[cand].view(np.uint32).reshape(-1, 3) == qb[order]).all(axis=1)
+        # Rows gathered with np.take and compared column by column: numpy's (M, 3) fancy
+        # indexing and its reduction over a short last axis are several times slower.
+        got = np.take(self.xyz, cand, axis=0).view(np.uint32)
+        want = np.take(qb, order, axis=0)
+        same = hit & (got[:, 0] == want[:, 0]) & (got[:, 1] == want[:, 1]) & (
+            got[:, 2] == want[:, 2])
         index[order[same]] = cand[same]
         keypos[order[same]] = pos[same]
         return PointMatch(self, index, keypos)
