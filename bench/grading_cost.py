@@ -11,7 +11,8 @@ rubric's recordings rendered at 1280x720 (``grader fixtures make --full``) into 
 grade runs twice: cold (an empty frame and parsed cache, so decode and truth labels run) and
 warm (the same caches, as a regrade or a second student in a batch sees them). ``--before
 DIR`` also grades with the code exported to DIR (e.g. ``git archive HEAD | tar -x -C DIR``),
-interleaved with the current code so both see the same machine load.
+interleaved with the current code so both see the same machine load; the old code runs from a
+small venv whose path file puts DIR first, so its sandbox workers run the old code too.
 
 Stages are timed inside the grading process by wrapping the pipeline's steps (the same wrappers
 for old and new code): intake, scan, decode (reading, decompressing and caching frames),
@@ -299,6 +300,9 @@ def main(argv: list[str] | None = None) -> int:
                 for c, code in codes.items():
                     if phase == "cold":
                         shutil.rmtree(caches[c], ignore_errors=True)
+                    # A cold grade writes a few GB of caches: flush them, so the next run is
+                    # not throttled by this one's writeback.
+                    os.sync()
                     key = f"{c} {phase}" if len(codes) > 1 else phase
                     runs[key] = _grade(code, sub, bags, caches[c], tmp / "out" / key / name,
                                        _python_for(code, tmp))

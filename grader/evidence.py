@@ -179,6 +179,7 @@ class FrameTruth:
     plane_index: np.ndarray | None = None  # int16 per point: index into truth.planes or -1
     cylinder_index: np.ndarray | None = None  # int16 per point: index into truth.cylinders or -1
     point_index: PointIndex | None = None  # the finite rows keyed by their bits (made on first use)
+    finite: int | None = None  # how many points are finite (counted while decoding)
     # Per-frame structures the checks share (box masks, grid cells), computed once.
     derived: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
     # Where those structures are kept for the next grade (a cached recording's frames only).

@@ -90,6 +90,7 @@ def load_recording(
     from grader.recordings.framecache import cache_dir_for, cached_frames, iter_cached_frames
     from grader.recordings.labels import label_points
     from grader.recordings.parsedcache import ParsedWriter, load_parsed, parsed_root
+    from grader.recordings.pointindex import finite_rows
     from grader.recordings.truthfix import load_fixed_truth
 
     truth, fix = load_fixed_truth(truth_path) if truth_path else (None, None)
@@ -113,7 +114,9 @@ def load_recording(
                 seconds["labels"] = round(seconds.get("labels", 0.0) + time.monotonic() - t0, 4)
             # No point index here: most grades never search the whole cloud, so a check makes
             # it on first use (checks.common.frame_index) and the derived cache keeps it.
-            fr = FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx)
+            # Counted here, where the thread waits for decompression anyway (the report's).
+            finite = int(np.count_nonzero(finite_rows(cloud.xyz)))
+            fr = FrameTruth(msg.index, msg.stamp_ns, cloud, tf, plane_idx, cyl_idx, finite=finite)
             frames.append(fr)
             writer.add(fr)
             if progress is not None:  # (task, done, total): frames decoded so far

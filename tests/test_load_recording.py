@@ -33,6 +33,7 @@ def test_frames_come_from_the_frame_cache_and_match_the_recording(tmp_path, monk
         pi, ci = label_points(c.xyz, fr.truth)
         assert np.array_equal(fr.plane_index, pi) and np.array_equal(fr.cylinder_index, ci)
         assert fr.point_index is None  # made by the first check that searches the cloud
+        assert fr.finite == int(np.isfinite(c.xyz).all(axis=1).sum())
     # A second load is served from the parsed cache, with the same contents.
     again = load_recording("rgbd_bag_2", path, truth_path, "/oakd/points", tmp_path / "frames")
     assert len(reads) == 1
@@ -40,3 +41,4 @@ def test_frames_come_from_the_frame_cache_and_match_the_recording(tmp_path, monk
         assert np.array_equal(a.cloud.xyz, b2.cloud.xyz, equal_nan=True)
         assert np.array_equal(a.plane_index, b2.plane_index)
         assert np.array_equal(a.cylinder_index, b2.cylinder_index)
+        assert a.finite == b2.finite is not None

@@ -72,8 +72,10 @@ def load_parsed(
             cloud = Cloud(xyz, rgb, m["height"], m["width"], m["stamp_ns"], m["frame_id"])
             plane = arr(f"plane{i}") if m["labels"] else None
             cyl = arr(f"cyl{i}") if m["labels"] else None
+            finite = m.get("finite")
             frames.append(FrameTruth(m["index"], m["stamp_ns"], cloud,
                                      by_stamp.get(m["stamp_ns"]), plane, cyl,
+                                     finite=finite if isinstance(finite, int) else None,
                                      store=FrameStore(folder / DERIVED, i)))
     except (OSError, ValueError, KeyError, TypeError):
         return None
@@ -109,7 +111,8 @@ class ParsedWriter:
             np.save(self.tmp / f"{n}{i}.npy", np.ascontiguousarray(a), allow_pickle=False)
         self.metas.append({"index": fr.index, "stamp_ns": fr.stamp_ns, "height": fr.cloud.height,
                            "width": fr.cloud.width, "frame_id": fr.cloud.frame_id,
-                           "has_rgb": fr.cloud.rgb is not None, "labels": labels})
+                           "has_rgb": fr.cloud.rgb is not None, "labels": labels,
+                           "finite": fr.finite})
 
     def finish(self, rec: RecordingTruth) -> None:
         """Install the folder and give each frame of ``rec`` its derived store there.

@@ -166,8 +166,8 @@ def stage_counts(evidence, truths: dict[str, Any], box: tuple[np.ndarray, np.nda
             row: dict[str, Any] = {"frame": fr.index, "ok": fr.ok, "counts": {}}
             src = inputs.get(fr.index)
             if src is not None:
-                # The checks' cached finite rows and box mask of this frame.
-                row["input"] = len(frame_index(src).rows)
+                # Counted while decoding; the box's rows are the checks' own.
+                row["input"] = src.finite if src.finite is not None else len(frame_index(src).rows)
                 row["box"] = len(input_box(src, lo, hi).rows)
             for t in topics:
                 clouds = fr.clouds_on(t)
