@@ -89,6 +89,15 @@ def finite_points(cloud_xyz: np.ndarray) -> np.ndarray:
     return take_rows(cloud_xyz, finite_rows(cloud_xyz))
 
 
+def cloud_finite(pc: PublishedCloud) -> np.ndarray:
+    """Per row of a published (decoded) cloud, whether it is finite: made once per cloud."""
+    got = pc.derived.get("finite")
+    if got is None:
+        assert pc.cloud is not None
+        got = pc.derived["finite"] = finite_rows(pc.cloud.xyz)
+    return got
+
+
 def take_rows(xyz: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``xyz[mask]`` for (N, 3) points and a row mask, several times faster.
 
@@ -216,7 +225,7 @@ def input_match(ft: FrameTruth, pc: PublishedCloud, box: BoxView | None = None) 
     got = known_match(ft, pc)
     if got is None:
         assert pc.cloud is not None
-        q = finite_points(pc.cloud.xyz)
+        q = take_rows(pc.cloud.xyz, cloud_finite(pc))
         got = pc.derived[_match_key(ft)] = (
             frame_index(ft).lookup(q) if box is None else _box_lookup(ft, q, box))
     return got

@@ -10,7 +10,7 @@ import numpy as np
 
 from grader.checks.base import CheckContext, CheckResult, register
 from grader.checks.common import (
-    finite_rows,
+    cloud_finite,
     held,
     input_box,
     input_match,
@@ -306,7 +306,7 @@ def _published(
     assert ft.truth is not None and pc.cloud is not None
     tols = (params["plane_tol"], params["cylinder_tol"], params["noise_per_z2"])
     raw = np.asarray(pc.cloud.xyz).reshape(-1, 3)
-    fin = finite_rows(raw)
+    fin = cloud_finite(pc)
     n, dropped = int(np.count_nonzero(fin)), int(len(fin) - np.count_nonzero(fin))
     if n == 0:
         return 0, dropped, np.zeros(0, np.int16), np.zeros(0, np.int16), np.zeros(0, np.int64)

@@ -12,10 +12,10 @@ from grader.checks.common import (
     SKELETON_VOXEL,
     BoxMatch,
     BoxView,
+    cloud_finite,
     cloud_topics,
     config_box,
     config_voxel,
-    finite_rows,
     in_box,
     in_sorted,
     input_box,
@@ -181,7 +181,7 @@ def _box_scene(ctx: CheckContext, lo: np.ndarray, hi: np.ndarray):
     for fr, src in _frames_with_inputs(ctx):
         box = None
         for topic, pc in _latest_clouds(fr):
-            n_q = int(finite_rows(pc.cloud.xyz).sum())
+            n_q = int(np.count_nonzero(cloud_finite(pc)))
             if n_q == 0:
                 continue
             if box is None:
@@ -466,7 +466,7 @@ def _voxel_scene(ctx: CheckContext, sizes: list[float], tol: float):
                 boxed = input_box(src, lo, hi).xyz
             if len(boxed) == 0:
                 break
-            fin = finite_rows(pc.cloud.xyz)
+            fin = cloud_finite(pc)
             n_q = int(np.count_nonzero(fin))
             if n_q == 0 or n_q >= 0.9 * len(boxed):
                 continue  # not downsampled
