@@ -138,14 +138,15 @@ class BoxView:
             publishes, in the same order.
         lo: The box's low corner.
         hi: The box's high corner.
-        index: Those points keyed by their bits (:func:`box_index`), once made.
+        index: Those points keyed by their bits (made on first search, kept in the frame's
+            store).
     """
 
     rows: np.ndarray
     xyz: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    index: PointIndex | None = None
+    index: PointIndex
 
 
 def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
@@ -164,9 +165,10 @@ def input_box(ft: FrameTruth, lo: np.ndarray, hi: np.ndarray) -> BoxView:
             rows = np.flatnonzero(in_box(xyz, lo, hi)).astype(np.int32)
             if ft.store is not None:
                 ft.store.put(name, rows)  # the next grade of this recording reads them
-        got = ft.derived[key] = BoxView(rows, take_rows(xyz, rows), np.asarray(key[1]),
-                                        np.asarray(key[2]))
-        got.index = PointIndex.build(got.xyz, ft.store, name + "-index", all_finite=True)
+        pts = take_rows(xyz, rows)
+        got = ft.derived[key] = BoxView(
+            rows, pts, np.asarray(key[1]), np.asarray(key[2]),
+            PointIndex.build(pts, ft.store, name + "-index", all_finite=True))
     return got
 
 
@@ -193,7 +195,6 @@ class BoxMatch(PointMatch):
     """
 
     box: BoxView | None = None
-    inside: np.ndarray | None = None  # per query row: inside the box
     inside_match: PointMatch | None = None  # the inside rows against the box's rows
     outside_match: PointMatch | None = None  # the others against the whole cloud (None: none)
 
@@ -236,7 +237,6 @@ def _box_lookup(ft: FrameTruth, q: np.ndarray, box: BoxView) -> PointMatch:
     copy = whole.copy_match(q, box.rows, box.xyz)
     if copy is not None:
         return copy
-    assert box.index is not None
     # Rows are compared as float32 bits, so the box is tested on the float32 rows too: a
     # float64 row inside the box may round to an input row just outside it.
     inside = in_box(np.asarray(q, dtype=np.float32), box.lo, box.hi)
@@ -247,8 +247,7 @@ def _box_lookup(ft: FrameTruth, q: np.ndarray, box: BoxView) -> PointMatch:
     if not inside.all():
         m_out = whole.lookup(take_rows(q, ~inside))
         index[~inside] = m_out.index
-    return BoxMatch(whole, index, None, box=box, inside=inside,
-                    inside_match=m_in, outside_match=m_out)
+    return BoxMatch(whole, index, None, box=box, inside_match=m_in, outside_match=m_out)
 
 
 def _match_key(ft: FrameTruth) -> tuple[str, int]:

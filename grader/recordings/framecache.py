@@ -269,10 +269,10 @@ def complete_cache(
     max_frames: int | None = None,
 ) -> Path | None:
     """The recording's cache folder when it is complete and current, else None (nothing written)."""
-    dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
+    fp = fingerprint(recording_path, topic, max_frames)
+    dest = Path(cache_root) / cache_key(fp)
     doc = _load_index(dest)
-    ok = doc is not None and doc.get("source") == fingerprint(recording_path, topic, max_frames)
-    return dest if ok else None
+    return dest if doc is not None and doc.get("source") == fp else None
 
 
 class _Stopped(Exception):
@@ -308,10 +308,11 @@ def iter_cached_frames(
     Raises:
         RecordingError: The recording cannot be read.
     """
-    dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
-    if complete_cache(recording_path, cache_root, topic, max_frames) is not None:
-        yield from iter_frame_inputs(dest)
+    done = complete_cache(recording_path, cache_root, topic, max_frames)
+    if done is not None:
+        yield from iter_frame_inputs(done)
         return
+    dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
     ready: queue.Queue = queue.Queue(maxsize=2)
     stop = threading.Event()
     failure: list[BaseException] = []
@@ -356,7 +357,6 @@ def cached_frames(
     cache_root: Path | str,
     topic: str = DEFAULT_TOPIC,
     max_frames: int | None = None,
-    on_frame: Callable[[CloudMessage], None] | None = None,
 ) -> Path:
     """Return the (complete) cache folder of a recording, writing it first if needed.
 
@@ -365,7 +365,6 @@ def cached_frames(
         cache_root: Where cache folders live; each is named by the sha256 of the fingerprint.
         topic: The cloud topic.
         max_frames: Keep only the first this many frames.
-        on_frame: As :func:`write_frame_inputs` takes it.
 
     Returns:
         ``cache_root / <sha256>``.
@@ -374,5 +373,5 @@ def cached_frames(
         RecordingError: The recording cannot be read.
     """
     dest = cache_dir_for(recording_path, cache_root, topic, max_frames)
-    write_frame_inputs(recording_path, dest, topic, max_frames, on_frame)
+    write_frame_inputs(recording_path, dest, topic, max_frames)
     return dest

@@ -16,7 +16,7 @@ import numpy as np
 if TYPE_CHECKING:
     from grader.recordings.derivedcache import FrameStore
 
-# Arrays a PointIndex is stored as (parsed cache) and rebuilt from.
+# The arrays that define a PointIndex (its arrays(); each kept in its store once made).
 FIELDS = ("keys", "first", "group", "rows")
 
 
@@ -216,11 +216,6 @@ class PointIndex:
             for f, a in (("keys", keys), ("first", first), ("group", group)):
                 self.store.put(f"{self.name}-{f}", a)
         return self._sorted
-
-    @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], xyz: np.ndarray) -> PointIndex:
-        """Rebuild from :meth:`arrays` (e.g. loaded from the parsed cache)."""
-        return cls(*(np.asarray(arrays[f]) for f in FIELDS), xyz=np.asarray(xyz))
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays that define the index (everything but the cloud; made if need be)."""
