@@ -149,33 +149,41 @@ def _resolution(extra: dict[str, Any]) -> str:
 
 
 def print_frames(out: Path, stream: TextIO, shown: int = FRAME_LINES) -> None:
-    """Say what the report pictures: every frame as the camera saw it, those that cost first.
+    """Say what the report pictures and which frames cost what (the report's ledger).
 
     Args:
-        out: The self-check's output folder (its ``report-data.json`` lists the pictures).
+        out: The self-check's output folder (its ``report-data.json`` holds the pictures and
+            the ledger of what each frame cost).
         stream: Where to print.
         shown: Frames that lost points listed by name.
     """
     from grader.report.render import REPORT_DATA
 
     try:
-        pics = json.loads((out / REPORT_DATA).read_text("utf-8")).get("pictures") or {}
+        view = json.loads((out / REPORT_DATA).read_text("utf-8"))
+        pics = view.get("pictures") or {}
+        ledger = view.get("ledger") or {}
     except (OSError, ValueError, AttributeError):
         return
     lost, rest = pics.get("lost") or [], pics.get("rest") or []
-    if not (lost or rest):
+    frames = [f for f in ledger.get("frames") or [] if isinstance(f, dict)]
+    if not (lost or rest or frames):
         return
     stream.write(f"         {len(lost) + len(rest)} frame(s) pictured as your camera saw them, "
                  "with the truth, your markers and what you removed drawn on")
-    if not lost:
+    if not frames:
         stream.write("; none lost points.\n")
         return
-    stream.write(f"; {len(lost)} lost points (worst first):\n")
-    for p in lost[:shown]:
-        why = (p.get("why") or [""])[0]
-        stream.write(f"           {p.get('recording')} frame {p.get('frame')}: {why}\n")
-    if len(lost) > shown:
-        stream.write(f"           (and {len(lost) - shown} more in the report)\n")
+    stream.write(f"; {len(frames)} lost points (costliest first, each its share of the "
+                 "points lost):\n")
+    for f in frames[:shown]:
+        costs = f.get("costs") or []
+        why = costs[0].get("why", "") if costs else ""
+        name = costs[0].get("name", "") if costs else ""
+        stream.write(f"           {f.get('recording')} frame {f.get('frame')}: "
+                     f"-{float(f.get('lost') or 0):.2f}: {name}: {why}\n")
+    if len(frames) > shown:
+        stream.write(f"           (and {len(frames) - shown} more in the report)\n")
 
 
 def cli_check(args: argparse.Namespace) -> int:

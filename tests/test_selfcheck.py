@@ -113,7 +113,7 @@ def test_self_check_lists_the_frames_that_lost_points(skeleton_check: dict) -> N
     """The skeleton finds no cylinder: every frame showing one lost points, named by the check."""
     text = skeleton_check["proc"].stdout
     assert "frame(s) pictured as your camera saw them" in text
-    assert "lost points (worst first):" in text
+    assert "lost points (costliest first, each its share of the points lost):" in text
     assert "rgbd_bag_0 frame " in text and "missed the green cylinder at x " in text
 
 

@@ -16,6 +16,7 @@ from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
 from grader.checkoff.hueband import contains, describe
 from grader.checks.common import input_box
+from grader.ledger import frame_costs
 from grader.yamlfile import load_yaml
 
 QUOTE = 72  # characters of a code line quoted in a question
@@ -485,30 +486,15 @@ def run_facts(results: dict[str, Any], context: dict[str, Any]) -> dict[str, Any
         out["lag"] = {"median_ms": float(np.median(lag["durations"])) * 1000.0,
                       "period_s": float(lag.get("period") or 0.0),
                       "processed": float(sim.get("processed_fraction", 0.0))}
+    # The frames that cost points, costliest first: the ledger the report's Frames section reads.
     failures = []
+    for f in frame_costs(results, truths).frames:
+        c = f.costs[0]
+        what = "; ".join(c.why.split("; ")[:2])
+        if what:
+            failures.append({"check": c.check, "where": f"{f.recording} frame {f.frame}",
+                             "what": what, "cost": round(f.lost, 4)})
     cyl = (tests.get("cylinder_f1") or {}).get("extra_data", {}).get("details", {})
-    for rec, info in (cyl.get("recordings") or {}).items():
-        for fr in info.get("frames", []):
-            what = []
-            if fr.get("error"):
-                what.append(f"no result ({fr['error']})")
-            truth = fr.get("truth") or []
-            for i in fr.get("misses", []):
-                if i < len(truth):
-                    t = truth[i]
-                    what.append(f"the {t['color']} cylinder at x {t['x']:+.2f}, z {t['z']:.2f} m was missed")
-            for i in fr.get("false_positives", []):
-                d = fr["detections"][i]
-                what.append(f"a cylinder reported at x {d['x']:+.2f}, z {d['z']:.2f} m where there is none")
-            if what:
-                failures.append({"check": "cylinder_f1", "where": f"{rec} frame {fr['frame']}",
-                                 "what": "; ".join(what[:2])})
-    pl = (tests.get("plane_removal") or {}).get("extra_data", {}).get("details", {})
-    for rec, info in (pl.get("recordings") or {}).items():
-        for fr in info.get("frames", []):
-            if not fr.get("passed") and fr.get("why"):
-                failures.append({"check": "plane_removal", "where": f"{rec} frame {fr['frame']}",
-                                 "what": fr["why"]})
     out["failures"] = failures[:20]
     bias = cyl.get("bias", {}).get("mean_toward_camera")
     out["center_bias"] = bias

@@ -337,14 +337,18 @@ def error_table(rms: list[RecordingMatches]) -> list[dict[str, Any]]:
     for rm in rms:
         for fm in rm.frames:
             for m in fm.scored_matches:
+                det, cy = fm.detections[m.det], fm.truth[m.truth]
                 rows.append(
                     {
                         "recording": rm.name,
                         "frame": fm.index,
-                        "color": fm.truth[m.truth].color,
+                        "color": cy.color,
                         "center_err": round(m.center_err, 4),
                         "radius_err": round(m.radius_err, 4),
                         "toward_camera": round(-m.toward, 4),
+                        # The offset along x and z, for the report's systematic-offset line.
+                        "dx": round(det.x - float(cy.center[0]), 4),
+                        "dz": round(det.z - float(cy.center[2]), 4),
                         "weight": m.weight,
                     }
                 )

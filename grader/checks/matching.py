@@ -528,6 +528,7 @@ def frame_table(fm: FrameMatch, public_only: bool = False) -> dict[str, Any]:
                 weight=m.weight,
                 center_err=round(m.center_err, 4),
                 radius_err=round(m.radius_err, 4),
+                toward_camera=round(-m.toward, 4),
             )
         elif i in fm.ignored:
             row.update(

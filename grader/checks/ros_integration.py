@@ -130,6 +130,7 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     }
     upright = wrong_frame = lying = 0
     example_lying = None
+    per_frame: dict[tuple[str, int], list[int]] = {}  # (recording, frame) -> [markers, bad]
     for name, idx, m in markers:
         axis = marker_axis(m.orientation)
         # A marker RViz cannot place (NaN/inf position or size) is not an upright cylinder.
@@ -141,6 +142,9 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         if not is_up:
             lying += 1
             example_lying = example_lying or (name, idx, m)
+        row = per_frame.setdefault((name, idx), [0, 0])
+        row[0] += 1
+        row[1] += int(not (is_up and frame_ok))
     n = len(markers)
     res.details = {
         "cylinder_markers": n,
@@ -148,6 +152,9 @@ def check_markers(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         "wrong_frame": wrong_frame,
         "lying": lying,
         "topics": {t: ty for t, ty in types.items() if "Marker" in ty},
+        # Per frame, for the report's ledger of which frames cost the point.
+        "marker_frames": [{"recording": r, "frame": i, "markers": c, "bad": b}
+                          for (r, i), (c, b) in sorted(per_frame.items())],
     }
     lines = []
     if why:

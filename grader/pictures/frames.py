@@ -8,7 +8,6 @@ check's internal data, so the checks can change inside without the pictures noti
 from __future__ import annotations
 
 import re
-from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +17,7 @@ from grader.checks.common import cell_keys, in_sorted, latest_cloud, sorted_uniq
 from grader.checks.matching import CYLINDER, active_markers, read_label
 from grader.checks.planes import plane_stage_topics
 from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
+from grader.ledger import Ledger, frame_costs
 from grader.pictures.camera import Camera, fit_camera
 from grader.pictures.encode import data_uri, jpeg
 from grader.pictures.overlay import Dots, Outline, Overlay, Tint, colour_of, draw
@@ -47,15 +47,18 @@ class FramePicture:
     width: int
     height: int
     nbytes: int
-    lost: float = 0.0  # points this frame cost, shared out of each check's loss
+    lost: float = 0.0  # points this frame cost: its share of each check's loss (the ledger's)
     why: list[str] = field(default_factory=list)  # one line per check it cost points in
     note: str = ""
+    costs: list[dict[str, Any]] = field(default_factory=list)  # the ledger's rows, per check
+    half: list[str] = field(default_factory=list)  # the part-credit markers, how far off
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able view for templates and ``report-data.json``."""
         return {"recording": self.recording, "frame": self.frame, "uri": self.uri,
                 "width": self.width, "height": self.height, "bytes": self.nbytes,
                 "lost": round(self.lost, 3), "why": list(self.why), "note": self.note,
+                "costs": list(self.costs), "half": list(self.half),
                 "anchor": anchor(self.recording, self.frame)}
 
 
@@ -200,15 +203,73 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
     if fr is not None:
         standing = active_markers(fr.markers)
         texts = [m for m in standing if m.type == 9]  # TEXT_VIEW_FACING
+        partial = _partial_rows(cylinders)
         for m in standing:
             if m.type != CYLINDER:
                 continue
             label = read_label(m, texts)[0]
             rgb = tuple(int(max(0.0, min(1.0, float(c))) * 255) for c in m.color[:3])
-            ov.outlines.append(Outline(tuple(m.position), _marker_axis(m.orientation),
-                                       abs(float(m.scale[0])) / 2, abs(float(m.scale[2])), rgb,
-                                       f"you: {label or '?'}", 1, fill=True))
+            row = _row_of(m, partial)
+            o = Outline(tuple(m.position), _marker_axis(m.orientation),
+                        abs(float(m.scale[0])) / 2, abs(float(m.scale[2])), rgb,
+                        f"you: {label or '?'}", 1, fill=True)
+            if row is not None:
+                note = half_note(row)
+                o.partial, o.label = True, f"you: {label or '?'}, {note}"
+                ov.half_notes.append(f"your {label or '?'} marker at {_xz(row)}: {note}")
+                t = row.get("matched_to")
+                if truth is not None and isinstance(t, int) and 0 <= t < len(truth.cylinders):
+                    # The line runs level, at the marker's height, to the true axis.
+                    cy = truth.cylinders[t]
+                    o.link = (float(cy.center[0]), float(m.position[1]), float(cy.center[2]))
+            ov.outlines.append(o)
     return ov
+
+
+def half_note(row: dict[str, Any]) -> str:
+    """How a part-credit match is off: ``half credit: centre 5.4 cm off (5.2 cm toward the
+    camera), radius +0.3 cm``."""
+    w = float(row.get("weight") or 0.0)
+    credit = "half credit" if w == 0.5 else f"credit {w:g}"
+    try:
+        text = f"{credit}: centre {float(row['center_err']) * 100:.1f} cm off"
+        toward = float(row.get("toward_camera") or 0.0)
+        if abs(toward) >= 0.005:
+            text += f" ({toward * 100:.1f} cm toward the camera)"
+        return text + f", radius {float(row['radius_err']) * 100:+.1f} cm"
+    except (KeyError, TypeError, ValueError):
+        return credit
+
+
+def _partial_rows(cylinders: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The frame's detections matched for less than full credit (more than none)."""
+    out = []
+    for d in (cylinders or {}).get("detections") or []:
+        w = d.get("weight") if isinstance(d, dict) else None
+        if d.get("matched_to") is not None and isinstance(w, (int, float)) and 0 < w < 1:
+            out.append(d)
+    return out
+
+
+def _row_of(m: Any, rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The detection row of a marker: same ns, id and place (x, z rounded as the row is)."""
+    for d in rows:
+        try:
+            same = (d.get("ns") == m.ns and d.get("id") == m.id
+                    and abs(float(d["x"]) - float(m.position[0])) < 1e-3
+                    and abs(float(d["z"]) - float(m.position[2])) < 1e-3)
+        except (KeyError, TypeError, ValueError):
+            continue
+        if same:
+            return d
+    return None
+
+
+def _xz(c: dict[str, Any]) -> str:
+    try:
+        return f"x {float(c.get('x')):.2f}, z {float(c.get('z')):.2f}"
+    except (TypeError, ValueError):
+        return "an unknown place"
 
 
 def _in_box(cols: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
@@ -310,84 +371,14 @@ def _marker_axis(q: tuple[float, float, float, float]) -> tuple[float, float, fl
     return (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
 
 
-# -- which frames cost what -----------------------------------------------------------------------
-
-
-def _xz(c: dict[str, Any]) -> str:
-    try:
-        return f"x {float(c.get('x')):.2f}, z {float(c.get('z')):.2f}"
-    except (TypeError, ValueError):
-        return "an unknown place"
-
-
-def _truth_rows(truths: dict[str, RecordingTruth] | None, rec: str, frame: int
-                ) -> list[dict[str, Any]]:
-    # The self-check's details leave the truth out; the recording's own truth fills it in.
-    rt = (truths or {}).get(rec)
-    ft = next((f for f in rt.frames if f.index == frame), None) if rt else None
-    if ft is None or ft.truth is None:
-        return []
-    return [{"color": c.color, "x": float(c.center[0]), "z": float(c.center[2])}
-            for c in ft.truth.cylinders]
-
-
-def frame_faults(results: dict[str, Any], truths: dict[str, RecordingTruth] | None = None
-                 ) -> dict[tuple[str, int], list[tuple[float, str]]]:
-    """Points each frame cost, per check, read from the checks' per-frame details.
-
-    A check's lost points are shared among its failing frames in proportion to how much each
-    failed (a frame missing two cylinders weighs two), so the frames' losses add up to the
-    check's.
-
-    Args:
-        results: The results document.
-        truths: The graded recordings, for details that leave the truth out (a self-check).
-
-    Returns:
-        ``{(recording, frame): [(points, why), ...]}``.
-    """
-    out: dict[tuple[str, int], list[tuple[float, str]]] = defaultdict(list)
-    for t in results.get("tests") or []:
-        if not isinstance(t, dict):
-            continue
-        lost = float(t.get("max_score") or 0) - float(t.get("score") or 0)
-        d = (t.get("extra_data") or {}).get("details") or {}
-        if lost <= 1e-9 or not isinstance(d, dict):
-            continue
-        faults: list[tuple[str, int, float, str]] = []
-        for rec, info in (d.get("recordings") or {}).items():
-            for f in (info or {}).get("frames") or [] if isinstance(info, dict) else []:
-                if not isinstance(f, dict) or "frame" not in f:
-                    continue
-                truth = f.get("truth") or _truth_rows(truths, rec, int(f["frame"]))
-                miss, fps = f.get("misses") or [], f.get("false_positives") or []
-                dets = f.get("detections") or []
-                if f.get("error"):
-                    faults.append((rec, int(f["frame"]), 1.0, str(f["error"])))
-                elif miss or fps:
-                    words = [f"missed the {truth[i].get('color')} cylinder at {_xz(truth[i])}"
-                             for i in miss if i < len(truth)]
-                    words += [f"a marker at {_xz(dets[i])} matches no cylinder"
-                              for i in fps if i < len(dets)]
-                    faults.append((rec, int(f["frame"]), float(len(miss) + len(fps)),
-                                   "; ".join(words)))
-                elif f.get("passed") is False:
-                    faults.append((rec, int(f["frame"]), 1.0, str(f.get("why") or "failed")))
-        for row in d.get("labels") or []:
-            if isinstance(row, dict) and row.get("correct") is False and "frame" in row:
-                faults.append((str(row.get("recording")), int(row["frame"]), 1.0,
-                               f"labelled {row.get('label') or 'nothing'}, it is "
-                               f"{row.get('truth')}"))
-        total = sum(w for *_, w, _ in faults)
-        for rec, frame, w, why in faults:
-            out[(rec, frame)].append((lost * w / total, f"{t.get('name')}: {why}"))
-    return out
+# -- every graded frame, those that cost points first ----------------------------------------
 
 
 def run_pictures(results: dict[str, Any], evidence: RunEvidence | None,
                  truths: dict[str, RecordingTruth], *, timing: str | None = None,
-                 wide: int = WIDE, thumb: int = THUMB) -> dict[str, list[dict[str, Any]]]:
-    """Every graded frame pictured: those that cost points (worst first), then the rest.
+                 wide: int = WIDE, thumb: int = THUMB, ledger: Ledger | None = None
+                 ) -> dict[str, list[dict[str, Any]]]:
+    """Every graded frame pictured: those that cost points (costliest first), then the rest.
 
     Args:
         results: The results document (its checks' details say what each frame cost).
@@ -396,14 +387,18 @@ def run_pictures(results: dict[str, Any], evidence: RunEvidence | None,
         timing: The timing run's name (not pictured: it has no truth).
         wide: Width of a picture of a frame that cost points.
         thumb: Width of the other frames' thumbnails.
+        ledger: What each frame cost (:func:`grader.ledger.frame_costs` of ``results`` when
+            None): every frame in it is pictured wide, with its cost.
 
     Returns:
-        ``{"lost": [...], "rest": [...]}`` of :meth:`FramePicture.to_dict` rows.
+        ``{"lost": [...], "rest": [...]}`` of :meth:`FramePicture.to_dict` rows, ``lost`` in the
+        ledger's order.
     """
     out: dict[str, list[dict[str, Any]]] = {"lost": [], "rest": []}
     if evidence is None:
         return out
-    faults = frame_faults(results, truths)
+    ledger = frame_costs(results, truths) if ledger is None else ledger
+    order = {(f.recording, f.frame): k for k, f in enumerate(ledger.frames)}
     details = {str((t.get("extra_data") or {}).get("check") or t.get("name")):
                (t.get("extra_data") or {}).get("details") or {}
                for t in results.get("tests") or [] if isinstance(t, dict)}
@@ -426,17 +421,19 @@ def run_pictures(results: dict[str, Any], evidence: RunEvidence | None,
         for ft in rt.frames:
             if ft.truth is None:
                 continue
-            cost = faults.get((name, ft.index), [])
-            lost = sum(p for p, _ in cost)
-            why = [w for _, w in sorted(cost, key=lambda c: -c[0])]
-            width = wide if lost > 1e-9 else thumb
+            fc = ledger.get(name, ft.index)
+            lost = fc.lost if fc is not None else 0.0
+            why = fc.why() if fc is not None else []
+            width = wide if fc is not None else thumb
             ov = graded_overlay(ft, by_stamp.get(ft.stamp_ns), cam, plane_topic=plane_topic,
                                 candidate_topic=cand_topic, box=box,
                                 cylinders=cyl_rows.get((name, ft.index)), why=why, max_width=width)
             uri, w, h, n = encode(ft, ov, cam, width)
-            pic = FramePicture(name, ft.index, uri, w, h, n, lost, why, ov.note)
-            (lost_rows if lost > 1e-9 else rest_rows).append(pic)
-    lost_rows.sort(key=lambda p: (-p.lost, p.recording, p.frame))
+            pic = FramePicture(name, ft.index, uri, w, h, n, lost, why, ov.note,
+                               [c.to_dict() for c in fc.costs] if fc is not None else [],
+                               ov.half_notes)
+            (lost_rows if fc is not None else rest_rows).append(pic)
+    lost_rows.sort(key=lambda p: order.get((p.recording, p.frame), len(order)))
     out["lost"] = [p.to_dict() for p in lost_rows]
     out["rest"] = [p.to_dict() for p in rest_rows]
     return out

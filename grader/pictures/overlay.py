@@ -16,6 +16,7 @@ from grader.pictures.view import NO_DEPTH, View, project_inside
 NAMED = {"red": (214, 39, 40), "green": (44, 160, 44), "blue": (31, 119, 180),
          "pink": (227, 119, 194)}
 UNKNOWN = (200, 200, 200)
+PARTIAL = (255, 220, 0)  # a part-credit marker's dashes and its line to the true centre
 RING = 16  # points per rim circle of a cylinder silhouette
 _ANGLES = np.linspace(0.0, 2 * math.pi, RING, endpoint=False)[:, None]
 _COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
@@ -60,6 +61,10 @@ class Outline:
     label: str = ""
     width: int = 2
     fill: bool = False  # a translucent fill (the student's markers), or an outline (the truth)
+    # A marker matched for part credit: drawn dashed and pale, with a line from its centre to
+    # the true centre it is off from (``link``), so it is told apart from a full match.
+    partial: bool = False
+    link: tuple[float, float, float] | None = None
 
 
 @dataclass
@@ -75,6 +80,7 @@ class Overlay:
     outlines: list[Outline] = field(default_factory=list)
     reason: str = ""  # one line at the bottom (a failed frame's why)
     note: str = ""  # one line at the top (e.g. "no pixel grid: a virtual camera")
+    half_notes: list[str] = field(default_factory=list)  # the part-credit markers, in words
 
 
 def colour_of(name: str | None) -> tuple[int, int, int]:
@@ -112,6 +118,8 @@ def draw(view: View, overlay: Overlay) -> Image.Image:
         xs = [p[0] for p in poly]
         ys = [p[1] for p in poly]
         _outline(pen, ink, poly, o)
+        if o.link is not None:
+            _link(pen, small, o)
         if o.label:
             # The truth is labelled above its outline, the student's markers below theirs.
             labels.append((min(xs), max(ys) if o.fill else min(ys), o))
@@ -219,8 +227,33 @@ def _outline(pen: ImageDraw.ImageDraw, ink: ImageDraw.ImageDraw,
         pen.polygon(poly, outline=(0, 0, 0), width=o.width + 2)
         pen.polygon(poly, outline=o.rgb, width=o.width)
         return
+    if o.partial:
+        # Part credit: a paler fill under a dashed rim (black and the marker's colour), unlike
+        # a full match's solid one.
+        ink.polygon(poly, fill=(*o.rgb, 35))
+        ring = [*poly, poly[0]]
+        for k, (a, b) in enumerate(zip(ring, ring[1:])):
+            pen.line((a, b), fill=(0, 0, 0) if k % 2 else PARTIAL, width=o.width + 1)
+        return
     # A marker: translucent fill blended straight into the picture by the RGBA pen.
     ink.polygon(poly, fill=(*o.rgb, 70), outline=(*o.rgb, 255), width=o.width)
+
+
+def _link(pen: ImageDraw.ImageDraw, cam: Camera, o: Outline) -> None:
+    """A line from a part-credit marker's centre to the true centre, ending in a dot."""
+    try:
+        pts = np.array([list(map(float, o.center)), list(map(float, o.link or ()))], float)
+    except (TypeError, ValueError):
+        return
+    if pts.shape != (2, 3):
+        return
+    u, v, ok = cam.project(pts)
+    if not ok.all():
+        return
+    a, b = (float(u[0]), float(v[0])), (float(u[1]), float(v[1]))
+    pen.line((a, b), fill=(0, 0, 0), width=3)
+    pen.line((a, b), fill=PARTIAL, width=1)
+    pen.ellipse((b[0] - 2, b[1] - 2, b[0] + 2, b[1] + 2), fill=PARTIAL, outline=(0, 0, 0))
 
 
 def _band(pen: ImageDraw.ImageDraw, pic: Image.Image, line: str, size: int, top: bool) -> None:

@@ -14,7 +14,9 @@ from markupsafe import Markup
 
 from grader.checks.common import frame_index, input_box
 from grader.errors import GraderError
+from grader.ledger import Ledger, frame_costs
 from grader.report import svg
+from grader.report.offset import offset_view
 from grader.report.page import env, excerpt, header, num, style, write
 
 REPORT_DATA = "report-data.json"  # the evidence view, kept so a recorded checkoff can re-render
@@ -377,7 +379,10 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
         view["hue_tests"] = [{"line": t["line"], "text": t["text"]} for t in hue_tests]
         bands = [{"line": t["line"], "lo": lo, "hi": hi}
                  for t in hue_tests for lo, hi in t.get("bands") or []]
-    view["pictures"] = _pictures(results, context)
+    ledger = frame_costs(results, truths, bonus_checks(results))
+    view["ledger"] = ledger.to_dict()
+    view["pictures"] = _pictures(results, context, ledger)
+    view["cylinder_offset"] = offset_view(details.get("cylinder_f1") or {})
     pts = [{"h": r["h"], "color": r.get("truth") if r.get("truth") in svg.COLORS else r.get("label"),
             "label": r.get("label")} for r in view["labels"] if r.get("h") is not None]
     view["hue_strip"] = (Markup(svg.hue_strip(thresholds, pts, bands)) if (thresholds or pts)
@@ -387,12 +392,18 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
     return view
 
 
-def _pictures(results: dict[str, Any], context: dict[str, Any]) -> dict[str, Any]:
+def bonus_checks(results: dict[str, Any]) -> set[str]:
+    """Check ids in bonus categories (their points are never lost)."""
+    return {_check_id(t) for c in categories(results) if c["bonus"] for t in c["checks"]}
+
+
+def _pictures(results: dict[str, Any], context: dict[str, Any], ledger: Ledger
+              ) -> dict[str, Any]:
     from grader.pictures.frames import run_pictures
 
     try:
         return run_pictures(results, context.get("evidence"), context.get("truths") or {},
-                            timing=context.get("timing_recording"))
+                            timing=context.get("timing_recording"), ledger=ledger)
     except Exception as exc:  # a picture must never cost the student their report
         return {"lost": [], "rest": [], "error": f"{type(exc).__name__}: {exc}"}
 
@@ -457,9 +468,9 @@ def page(results: dict[str, Any], view: dict[str, Any], out_dir: Path,
     frames_by_cat: dict[str, list[dict[str, Any]]] = {}
     for c in cats:
         c["lost"] = 0.0 if c["bonus"] else max(0.0, c["max"] - c["score"])
-        names = tuple(f"{t.get('name')}:" for t in c["checks"])
+        ids = {_check_id(t) for t in c["checks"]}
         frames_by_cat[c["id"]] = [p for p in lost_frames
-                                  if any(w.startswith(names) for w in p.get("why") or [])]
+                                  if any(k.get("check") in ids for k in p.get("costs") or [])]
     checkoff = extra.get("oral_checkoff")
     tmpl = env().get_template("report.html.j2")
     return tmpl.render(
