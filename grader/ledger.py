@@ -160,8 +160,9 @@ def match_frame_units(row: dict[str, Any], truth: list[dict[str, Any]]
         if d.get("toward_camera") is not None and abs(_num(d.get("toward_camera"))) >= 0.005:
             off += f" ({_cm(d.get('toward_camera'))} cm toward the camera)"
         credit = "half credit" if w == 0.5 else f"credit {float(w):g}"
+        rerr = round(_num(d.get("radius_err")) * 100, 1) or 0.0  # never -0.0
         words.append(f"the {color or '?'} cylinder matched for {credit}: {off}, radius "
-                     f"{_num(d.get('radius_err')) * 100:+.1f} cm")
+                     f"{rerr:+.1f} cm")
     words += [f"a marker at {_xz(dets[i])} matches no cylinder" for i in fps if i < len(dets)]
     return units, words
 

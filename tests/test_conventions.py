@@ -166,3 +166,48 @@ def test_integer_normal_is_not_an_index_list() -> None:
     r, cmp = _plane((np.array([0, 1, 0]), -0.30, FLOOR))
     assert r.convention == "(normal, d, mask)"
     assert cmp["angle_error_deg"] == pytest.approx(0.0)
+
+
+# -- NumPy scalars and 0-d arrays where numbers were meant: read as numbers, never as missing --
+# As the parent decodes a worker's value: NumPy scalars arrive as floats, 0-d arrays as 0-d
+# arrays of their dtype (a .npy of shape ()), so both are tried.
+
+def _zero_d(x: float) -> np.ndarray:
+    return np.array(x, dtype=np.float32)
+
+
+@pytest.mark.parametrize("num", [np.float32, _zero_d, lambda x: np.array([x], np.float64)])
+def test_plane_d_as_numpy_scalar_or_0d_array(num) -> None:
+    r, cmp = _plane((np.array([0.0, 1.0, 0.0], np.float32), num(-0.30), FLOOR))
+    assert r.readable and r.found and r.convention == "(normal, d, mask)"
+    assert cmp["angle_error_deg"] < 0.5 and abs(cmp["d_error"]) < 0.005
+
+
+def test_plane_normal_as_a_tuple_of_0d_arrays() -> None:
+    normal = tuple(_zero_d(c) for c in (0.0, 1.0, 0.0))
+    r, cmp = _plane((normal, _zero_d(-0.30), FLOOR))
+    assert r.readable and r.found and r.convention == "(normal, d, mask)"
+    assert cmp["angle_error_deg"] < 0.5
+
+
+@pytest.mark.parametrize("num", [np.float32, _zero_d])
+def test_cylinder_radius_as_numpy_scalar_or_0d_array(num) -> None:
+    r = read_cylinder_return((CENTER.astype(np.float32), AXIS, num(0.055), ON), CPTS)
+    assert r.readable and r.found and r.convention == "(center, axis, radius, mask)"
+    assert abs(r.against(CENTER, PROBE_RADIUS)["radius_error"]) < 0.001
+    keyed = read_cylinder_return({"center": tuple(_zero_d(c) for c in CENTER),
+                                  "axis": AXIS, "radius": num(0.055)}, CPTS)
+    assert keyed.readable and abs(keyed.against(CENTER, PROBE_RADIUS)["radius_error"]) < 0.001
+
+
+def test_hsv_triples_of_numpy_scalars_and_0d_arrays_per_call() -> None:
+    want = np.array([[10.0, 0.5, 0.25], [200.0, 0.125, 0.875]])
+    scalars = [tuple(np.float32(x) for x in row) for row in want]
+    zero_d = [tuple(_zero_d(x) for x in row) for row in want]
+    as_dict = [{"h": _zero_d(r[0]), "s": np.float32(r[1]), "v": _zero_d(r[2])} for r in want]
+    for value in (scalars, zero_d, as_dict, [np.asarray(r, np.float32) for r in want]):
+        got = hsv_triples(value, 2)
+        assert got is not None and np.isfinite(got).all(), value
+        assert np.allclose(got, want, atol=1e-6)
+    # A vectorized return of three 0-d arrays per column is one colour, not N: not read as N.
+    assert hsv_triples(tuple(_zero_d(x) for x in want[0]), 2) is None

@@ -77,3 +77,58 @@ def test_module_level_rgb_to_hsv_of_0_255_arrays_in_a_sibling_module(tmp_path: P
     assert (rec["width"], rec["height"], rec["frames"]) == (320, 180, 4)
     html = (out / "report.html").read_text("utf-8")
     assert "cylinder_pkg.pipeline" in html and "rgbd_bag_0 (320x180, 4 frames)" in html
+
+
+# A real package's helper: one 0-255 triple in (shape (3,), a ValueError otherwise), (h, s, v)
+# out as NumPy float32 scalars, H in degrees.
+TRIPLE_PY = '''"""Colour helpers of the package."""
+import numpy as np
+
+
+def rgb_to_hsv(rgb):
+    """One colour: rgb of shape (3,) in 0-255 -> (h in degrees, s, v) in [0, 1]."""
+    rgb = np.asarray(rgb, dtype=np.float32)
+    if rgb.shape != (3,):
+        raise ValueError(f"expected one rgb triple of shape (3,), got {rgb.shape}")
+    r, g, b = rgb / np.float32(255.0)
+    mx, mn = max(r, g, b), min(r, g, b)
+    df = mx - mn
+    if df == 0:
+        h = np.float32(0.0)
+    elif mx == r:
+        h = (np.float32(60.0) * ((g - b) / df) + np.float32(360.0)) % np.float32(360.0)
+    elif mx == g:
+        h = np.float32(60.0) * ((b - r) / df) + np.float32(120.0)
+    else:
+        h = np.float32(60.0) * ((r - g) / df) + np.float32(240.0)
+    s = np.float32(0.0) if mx == 0 else df / mx
+    return np.float32(h), np.float32(s), np.float32(mx)
+'''
+
+
+def test_module_level_rgb_to_hsv_of_one_0_255_triple_returning_float32(tmp_path: Path) -> None:
+    sub = _package(tmp_path / "sub")
+    (sub / "cylinder_pkg" / "pipeline.py").write_text(TRIPLE_PY, "utf-8")
+    node = sub / "cylinder_pkg" / "cylinder_processor_node.py"
+    text = node.read_text("utf-8")
+    old = "        h, s, v = rgb_to_hsv(np.array([rgb], dtype=float) * 255.0)[0]"
+    node.write_text(text.replace(old, "        h, s, v = rgb_to_hsv(np.asarray(rgb[:3], dtype=float) * 255.0)"),
+                    "utf-8")
+    rubric = small_rubric(tmp_path / "small.yaml")
+    out = tmp_path / "out"
+    p = grader("run", str(sub), "--out", str(out), "--rubric", str(rubric), "--quick")
+    assert p.returncode == 0, p.stderr
+    doc = results(out)
+    test = next(t for t in doc["tests"] if "rgb_to_hsv" in t["tags"])
+    assert test["score"] == test["max_score"] == 1.0, test["output"]
+    assert "found as the module function of cylinder_pkg.pipeline" in test["output"]
+    assert "one colour per call as one (3,) array of 0–255 values" in test["output"]
+    assert "degrees, S and V in [0, 1]" in test["output"]
+    assert not [r for r in doc["extra_data"].get("review", []) if "rgb_to_hsv" in json.dumps(r)]
+    # The report says how it was read: called one (3,) 0-255 array a colour, found where.
+    html = (out / "report.html").read_text("utf-8")
+    check = html.split('id="check-rgb_to_hsv"', 1)[1].split('<div class="check"', 1)[0]
+    assert "How the grader read your values" in check
+    assert ("rgb_to_hsv return value: degrees, S and V in [0, 1] (the skeleton&#39;s) (called one "
+            "colour per call as one (3,) array of 0–255 values") in check
+    assert "cylinder_pkg.pipeline" in check

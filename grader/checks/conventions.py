@@ -53,15 +53,19 @@ def _is_object(v: Any) -> bool:
     return isinstance(v, dict) and "__object__" in v
 
 
+def _is_number(x: Any) -> bool:
+    """A Python or NumPy number, or a 0-d numeric array (``np.float32(1)``, ``np.array(1.0)``)."""
+    if isinstance(x, (bool, int, float, np.number, np.bool_)):
+        return True
+    return isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "biuf"
+
+
 def _as_array(v: Any) -> np.ndarray | None:
     if isinstance(v, np.ndarray):
         return v
-    if (
-        isinstance(v, (list, tuple))
-        and v
-        and all(isinstance(x, (bool, int, float, np.number, np.bool_)) for x in v)
-    ):
-        return np.asarray(v)
+    if isinstance(v, (list, tuple)) and v and all(_is_number(x) for x in v):
+        # 0-d arrays among the numbers (``(np.array(0.), np.array(1.), ...)``) are numbers too.
+        return np.asarray([x.item() if isinstance(x, np.ndarray) else x for x in v])
     if isinstance(v, (list, tuple)) and v and all(isinstance(x, (list, tuple)) for x in v):
         try:
             arr = np.asarray(v, dtype=float)
@@ -85,7 +89,7 @@ def classify(v: Any, n: int, key: str | None = None) -> Part:
     if arr is None:
         return Part("unknown", v, key)
     if arr.ndim == 0:
-        return classify(arr.item(), n, key)
+        return classify(arr.item(), n, key) if arr.dtype.kind in "biuf" else Part("unknown", v, key)
     if arr.dtype == bool and arr.ndim == 1 and len(arr) == n:
         return Part("mask", arr, key)
     if arr.ndim == 1 and np.issubdtype(arr.dtype, np.integer):
@@ -94,6 +98,9 @@ def classify(v: Any, n: int, key: str | None = None) -> Part:
         # Indices are unique; an int vector like [0, 1, 0] is a normal, not an index list.
         if len(arr) == 0 or (arr.min() >= 0 and arr.max() < n and len(np.unique(arr)) == len(arr)):
             return Part("indices", arr.astype(np.int64), key)
+    if arr.ndim == 1 and len(arr) == 1 and n > 1 and arr.dtype.kind in "biuf":
+        # A one-element array where a number was meant (``d = -normal @ p`` of a (1, 3) p).
+        return classify(arr[0].item(), n, key)
     if arr.ndim == 1 and len(arr) == 3:
         return Part("vec3", arr.astype(float), key)
     if arr.ndim == 1 and len(arr) == 4:

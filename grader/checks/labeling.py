@@ -24,7 +24,28 @@ HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX, HSV_MATRIX_255 = (
     "rgb_to_hsv_matrix",
     "rgb_to_hsv_matrix_255",
 )
-HSV_PROBES = (HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX, HSV_MATRIX_255)
+# One colour a call as one (3,) array, in [0, 1] or 0-255 (``rgb_to_hsv(rgb)``), on the
+# pipeline and on the module functions: a helper that takes one triple reads as written.
+HSV_TRIPLE, HSV_TRIPLE_MODULE, HSV_TRIPLE_255, HSV_TRIPLE_255_MODULE = (
+    "rgb_to_hsv_triple",
+    "rgb_to_hsv_triple_module",
+    "rgb_to_hsv_triple_255",
+    "rgb_to_hsv_triple_255_module",
+)
+HSV_PROBES = (HSV_SCALAR, HSV_MODULE, HSV_ARRAYS, HSV_MATRIX, HSV_MATRIX_255, HSV_TRIPLE,
+              HSV_TRIPLE_MODULE, HSV_TRIPLE_255, HSV_TRIPLE_255_MODULE)
+# How each probe called the function, as the report says it.
+HSV_CALLED = {
+    HSV_SCALAR: "one colour per call",
+    HSV_MODULE: "one colour per call (module function)",
+    HSV_ARRAYS: "vectorized, three arrays r, g, b",
+    HSV_MATRIX: "vectorized, one (N, 3) array",
+    HSV_MATRIX_255: "vectorized, one (N, 3) array of 0–255 values",
+    HSV_TRIPLE: "one colour per call as one (3,) array in [0, 1]",
+    HSV_TRIPLE_MODULE: "one colour per call as one (3,) array in [0, 1] (module function)",
+    HSV_TRIPLE_255: "one colour per call as one (3,) array of 0–255 values",
+    HSV_TRIPLE_255_MODULE: "one colour per call as one (3,) array of 0–255 values (module function)",
+}
 HSV_DEFAULTS: dict[str, Any] = {
     "samples": 1000,
     "hue_tolerance_deg": 0.5,
@@ -70,19 +91,23 @@ def hsv_probe_colors(seed: int, samples: int = 1000) -> np.ndarray:
 
 
 def hsv_probes(seed: int, samples: int = 1000) -> list[ProbeSpec]:
-    """Probes of rgb_to_hsv: scalar calls (pipeline method and module function) and three
+    """Probes of rgb_to_hsv: scalar calls (pipeline method and module function), three
     vectorized variants (three arrays; one (N, 3) array in [0, 1]; the same in 0–255, as a
-    helper that takes colours straight from the cloud's bytes reads them).
+    helper that takes colours straight from the cloud's bytes reads them), and one (3,) array
+    a call, in [0, 1] and in 0–255 (pipeline and module function each).
 
     Args:
         seed: The rubric's seed (the check rebuilds the input from ``CheckContext.seed``).
         samples: ``params.samples``.
 
     Returns:
-        Five probes; the check reads whichever agrees best.
+        Nine probes; the check reads whichever agrees best.
     """
     rgb = hsv_probe_colors(seed, samples)
     calls = [[float(r), float(g), float(b)] for r, g, b in rgb]
+    # Small arrays in calls travel inline (protocol.encode_probe_args), not as a file each.
+    triples = [[np.array(c, dtype=np.float64)] for c in calls]
+    triples_255 = [[np.array(c, dtype=np.float64) * 255.0] for c in calls]
     return [
         ProbeSpec(HSV_SCALAR, list(HSV_METHODS), target="pipeline", seed=seed, calls=calls),
         ProbeSpec(HSV_MODULE, list(HSV_METHODS), target="module", seed=seed, calls=calls),
@@ -96,6 +121,13 @@ def hsv_probes(seed: int, samples: int = 1000) -> list[ProbeSpec]:
         ProbeSpec(HSV_MATRIX, list(HSV_METHODS), args=[rgb.copy()], target="pipeline", seed=seed),
         ProbeSpec(HSV_MATRIX_255, list(HSV_METHODS), args=[rgb * 255.0], target="pipeline",
                   seed=seed),
+        ProbeSpec(HSV_TRIPLE, list(HSV_METHODS), target="pipeline", seed=seed, calls=triples),
+        ProbeSpec(HSV_TRIPLE_MODULE, list(HSV_METHODS), target="module", seed=seed,
+                  calls=triples),
+        ProbeSpec(HSV_TRIPLE_255, list(HSV_METHODS), target="pipeline", seed=seed,
+                  calls=triples_255),
+        ProbeSpec(HSV_TRIPLE_255_MODULE, list(HSV_METHODS), target="module", seed=seed,
+                  calls=triples_255),
     ]
 
 
@@ -208,13 +240,7 @@ def rgb_to_hsv(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
 
     used = bool(cylinder_markers(ctx))
     score = max_score if ok and used else 0.0
-    how = {
-        HSV_SCALAR: "one colour per call",
-        HSV_MODULE: "one colour per call (module function)",
-        HSV_ARRAYS: "vectorized, three arrays r, g, b",
-        HSV_MATRIX: "vectorized, one (N, 3) array",
-        HSV_MATRIX_255: "vectorized, one (N, 3) array of 0–255 values",
-    }[pname]
+    how = HSV_CALLED[pname]
     found = pr.note.split(" on ", 1)[1].split(";", 1)[0] if " on " in pr.note else ""
     interp = [{"item": f"{pr.method} return value", "read_as": a.convention, "called": how,
                "found": found}]

@@ -215,7 +215,7 @@ def graded_overlay(ft: FrameTruth, fr: FrameRun | None, cam: Camera, *, plane_to
                         f"you: {label or '?'}", 1, fill=True)
             if row is not None:
                 note = half_note(row)
-                o.partial, o.label = True, f"you: {label or '?'}, {note}"
+                o.partial, o.label = True, f"you: {label or '?'}, {short_note(row)}"
                 ov.half_notes.append(f"your {label or '?'} marker at {_xz(row)}: {note}")
                 t = row.get("matched_to")
                 if truth is not None and isinstance(t, int) and 0 <= t < len(truth.cylinders):
@@ -236,9 +236,25 @@ def half_note(row: dict[str, Any]) -> str:
         toward = float(row.get("toward_camera") or 0.0)
         if abs(toward) >= 0.005:
             text += f" ({toward * 100:.1f} cm toward the camera)"
-        return text + f", radius {float(row['radius_err']) * 100:+.1f} cm"
+        return text + f", radius {_signed_cm(float(row['radius_err']))} cm"
     except (KeyError, TypeError, ValueError):
         return credit
+
+
+def _signed_cm(metres: float) -> str:
+    # +0.0, never -0.0: a radius off by less than half a millimetre is not off either way.
+    cm = round(metres * 100, 1)
+    return f"{cm:+.1f}" if cm else "+0.0"
+
+
+def short_note(row: dict[str, Any]) -> str:
+    """The picture's label of a part-credit match: ``half, 5.5 cm off``."""
+    w = float(row.get("weight") or 0.0)
+    try:
+        off = f", {float(row['center_err']) * 100:.1f} cm off"
+    except (KeyError, TypeError, ValueError):
+        off = ""
+    return ("half" if w == 0.5 else f"credit {w:g}") + off
 
 
 def _partial_rows(cylinders: dict[str, Any] | None) -> list[dict[str, Any]]:

@@ -557,6 +557,8 @@ class Driver:
                 with self.g.harness():
                     path = os.path.join(self.job["jobdir"], "probes", os.path.basename(v["__npy__"]))
                     return np.load(path, allow_pickle=False)
+            if "__array__" in v:  # a small array sent inline (protocol.encode_probe_args)
+                return np.asarray(v["__array__"], dtype=np.dtype(str(v.get("dtype", "float64"))))
             if "__tuple__" in v:
                 return tuple(self._decode_arg(x) for x in v["__tuple__"])
             return {k: self._decode_arg(x) for k, x in v.items()}

@@ -17,6 +17,7 @@ MAX_CLOUD_BYTES = 96 * 1024 * 1024  # one published cloud's data
 MAX_STR = 2000  # student strings (marker text, log lines, reprs)
 MAX_ITEMS = 10000  # list/dict entries in one encoded value
 MAX_DEPTH = 12  # nesting of an encoded value
+INLINE_ARRAY = 16  # numbers in a probe call's array sent inside job.json instead of as a .npy
 MAX_LOGS_PER_FRAME = 200
 MAX_MARKERS_PER_FRAME = 2000
 MAX_PUBLISHES_PER_FRAME = 500
@@ -125,9 +126,12 @@ def encode_probe_args(spec: ProbeSpec, folder: Path, prefix: str) -> dict[str, A
 
     counter = [0]
 
-    def enc(v: Any, depth: int = 0) -> Any:
+    def enc(v: Any, depth: int = 0, inline: bool = False) -> Any:
         if depth > MAX_DEPTH:
             raise ValueError("probe argument nested too deeply")
+        if inline and isinstance(v, np.ndarray) and v.size <= INLINE_ARRAY and v.dtype.kind in "biuf":
+            # A few numbers (one colour of 1,000 calls) in the job's JSON, not a file each.
+            return {"__array__": v.tolist(), "dtype": str(v.dtype)}
         if isinstance(v, np.ndarray):
             name = f"{prefix}_{counter[0]}.npy"
             counter[0] += 1
@@ -147,7 +151,7 @@ def encode_probe_args(spec: ProbeSpec, folder: Path, prefix: str) -> dict[str, A
 
     out = {"args": [enc(a) for a in spec.args], "kwargs": {k: enc(v) for k, v in spec.kwargs.items()}}
     if spec.calls is not None:
-        out["calls"] = [[enc(a) for a in call] for call in spec.calls]
+        out["calls"] = [[enc(a, inline=True) for a in call] for call in spec.calls]
     return out
 
 
