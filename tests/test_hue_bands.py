@@ -126,3 +126,49 @@ def test_the_reports_hue_strip_draws_the_bands_the_code_accepts():
     assert [t["bands"] for t in tests] == [[[0.0, 20.0], [335.0, 360.0]], None]
     svg = hue_strip([], [], [{"line": 6, "lo": lo, "hi": hi} for lo, hi in tests[0]["bands"]])
     assert svg.count('class="band"') == 2 and "line 6 accepts 335–360°" in svg
+
+
+# -- the measured hue printed as finely as the comparison it is quoted against needs --------------
+
+RED_BAND = 'if 331 <= hue < 336:\n    return "red"\nreturn None'
+
+
+def _measured(text: str) -> float:
+    import re
+
+    return float(re.search(r"mean hue of ([0-9.]+)°", text).group(1))
+
+
+@pytest.mark.parametrize("h, shown", [
+    (335.7, "335.7"),  # within rounding of `< 336`: rounded to 336 it would read rejected
+    (335.96, "335.96"),
+    (335.9999, "335.9999"),
+    (330.6, "330.6"),  # within rounding of `331 <=` from below: 331 would read accepted
+    (331.0, "331"),  # on the bound: 331 is true of it
+    (333.4, "333"),  # clear of both bounds: whole degrees
+    (336.2, "336.2"),  # just past `< 336`: 336 would read accepted
+])
+def test_a_hue_within_rounding_of_a_threshold_is_shown_on_its_side(h, shown):
+    text = hue_question(node(RED_BAND), h=h)
+    assert f"mean hue of {shown}°" in text, text
+    accepted = 331 <= h < 336
+    # The premise read off the printed number is the code's verdict on the measured one.
+    assert (331 <= _measured(text) < 336) == accepted
+    if accepted:
+        assert "(`if 331 <= hue < 336:`) accepts it" in text
+    else:
+        assert "None of your hue tests" in text
+
+
+def test_precision_keeps_every_bound_on_its_side():
+    from grader.checkoff.questions import precise
+
+    assert precise(335.7, [336.0]) == "335.7"
+    assert precise(335.7, []) == "336"
+    assert precise(12.3449, [12.34], digits=1) == "12.345"
+    assert precise(-0.04, [0.0]) == "-0.04"
+    for h in (330.5 + k * 0.0137 for k in range(800)):
+        for bounds in ([331.0, 336.0], [335.0], [20.0, 335.0]):
+            text = precise(h, bounds)
+            assert all((float(text) > b) == (h > b) and (float(text) < b) == (h < b)
+                       for b in bounds), (h, bounds, text)

@@ -85,6 +85,38 @@ def _iters_for(w: float, s: int, p: float = 0.999) -> str:
     return str(math.ceil(math.log(1 - p) / math.log(1 - q)))
 
 
+def band_bounds(tests: list[dict[str, Any]]) -> list[float]:
+    """Every finite end of the hue bands the code's tests were read as."""
+    return sorted({float(e) for t in tests for band in t.get("bands") or []
+                   for e in band[:2] if math.isfinite(float(e))})
+
+
+def precise(value: float, bounds: list[float], digits: int = 0, most: int = 6) -> str:
+    """``value`` with the fewest decimals (at least ``digits``) that keep it on its side of
+    every bound: 335.7 against 336, 336 against 331 and 340.
+
+    A value printed so that it equals or crosses a bound it does not would make a question
+    comparing it with that bound read false.
+
+    Args:
+        value: The measured number.
+        bounds: The thresholds it is compared with.
+        digits: Fewest decimals.
+        most: Most decimals (a value closer than that to a bound is printed at ``most``).
+
+    Returns:
+        The number as text.
+    """
+    def side(x: float, b: float) -> int:
+        return (x > b) - (x < b)
+
+    for d in range(digits, most + 1):
+        text = f"{value:.{d}f}"
+        if all(side(float(text), b) == side(value, b) for b in bounds):
+            return text
+    return f"{value:.{most}f}"
+
+
 def _hue_band(tests: list[dict[str, Any]], h: float, vals: dict[str, Any],
               refs: dict[str, Ref]) -> str:
     """What the code's hue tests do with a measured hue, saying only what the code settles.
@@ -182,10 +214,13 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
         if pick is not None:
             h = float(pick["h"])
             vals["hue_color"] = pick["color"]
-            vals["hue_measured"] = f"{h:.0f}°"
-            if facts.cv2_hsv is not None:  # OpenCV's 8-bit hue is degrees / 2
+            # Printed as finely as the code's bounds need: 335.7° against `h < 336`, not 336°.
+            bounds = band_bounds(facts.hue_tests)
+            cv2 = facts.cv2_hsv is not None  # OpenCV's 8-bit hue is degrees / 2
+            vals["hue_measured"] = f"{precise(h, [b * 2 for b in bounds] if cv2 else bounds)}°"
+            if cv2:
                 h /= 2.0
-                vals["hue_measured"] += f" (OpenCV 8-bit units: {h:.0f})"
+                vals["hue_measured"] += f" (OpenCV 8-bit units: {precise(h, bounds)})"
             vals["sat_measured"] = f"{pick['s']:.2f}"
             vals["val_measured"] = f"{pick['v']:.2f}"
             vals["hue_band"] = _hue_band(facts.hue_tests, h, vals, refs)
