@@ -34,7 +34,7 @@ BOX = (np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0]))
 CFG = {"cfg": {"box_min": BOX[0].tolist(), "box_max": BOX[1].tolist(), "voxel_size": 0.02}}
 TIMING = "timing:rgbd_bag_1"
 SCENARIOS = ("reference", "skeleton", "fail_preprocessing", "fail_planes", "fail_cylinders",
-             "fail_labels", "fail_ros", "crash", "hang", "banned")
+             "fail_labels", "fail_ros", "crash", "hang", "banned", "half_cylinders")
 
 
 def line_of(source: str, needle: str) -> int:
@@ -61,7 +61,8 @@ def voxelize(pts: np.ndarray, v: float = 0.02) -> np.ndarray:
 
 
 def _good_frame(i: int, ft, *, marker_x=0.10, label="green", q=(0.7071, 0.0, 0.0, 0.7071),
-                frame_id=None, box_pts=None, no_planes=None, seconds=0.05) -> FrameRun:
+                frame_id=None, box_pts=None, no_planes=None, seconds=0.05, marker_z=1.20
+                ) -> FrameRun:
     pts = _finite(ft)
     boxed = pts[in_box(pts, *BOX)] if box_pts is None else box_pts
     cyl = ft.cloud.xyz[np.asarray(ft.cylinder_index) == 0]
@@ -69,7 +70,7 @@ def _good_frame(i: int, ft, *, marker_x=0.10, label="green", q=(0.7071, 0.0, 0.0
     clouds = [published("pipeline/stage0_box", boxed, **kw),
               published("pipeline/stage_voxel", voxelize(boxed), **kw),
               published("pipeline/stage1_no_planes", cyl if no_planes is None else no_planes, **kw)]
-    marks = [cylinder_marker(marker_x, 0.10, 1.20, q=q, ns=label, text=label,
+    marks = [cylinder_marker(marker_x, 0.10, marker_z, q=q, ns=label, text=label,
                              **({"frame_id": frame_id} if frame_id else {}))]
     fr = frame_run(i, clouds, marks, seconds=seconds)
     fr.publishes = [Publish(c.topic, "sensor_msgs/msg/PointCloud2",
@@ -118,6 +119,9 @@ def build(scenario: str, public_only: bool = False):
             fr = _good_frame(i, ft, no_planes=pts[in_box(pts, *BOX)])
         elif scenario == "fail_cylinders":
             fr = _good_frame(i, ft, marker_x=0.60)
+        elif scenario == "half_cylinders":
+            # The axis on the surface: 4.5 cm toward the camera, a half-credit match each frame.
+            fr = _good_frame(i, ft, marker_z=1.155)
         elif scenario == "fail_labels":
             fr = _good_frame(i, ft, label="red")
         elif scenario == "fail_ros":

@@ -31,7 +31,7 @@ def browser():
 def pages(tmp_path_factory):
     root = tmp_path_factory.mktemp("pages")
     out = {}
-    for scenario in ("reference", "crash", "skeleton", "fail_cylinders"):
+    for scenario in ("reference", "crash", "skeleton", "fail_cylinders", "half_cylinders"):
         results, context = build(scenario)
         write_pages(results, context, root / scenario)
         out[scenario] = root / scenario
@@ -110,6 +110,28 @@ def test_report_of_lost_cylinders_shows_the_frames(browser, pages, tmp_path):
     top = png_pixels(load.png)[: 450]  # the first screen, at scale 0.5
     dark = (top.astype(int).sum(axis=2) < 120).mean()
     assert dark > 0.02, "no picture is visible on the first screen"
+
+
+def test_report_of_half_credit_cylinders_shows_every_frame_with_its_cost(browser, pages,
+                                                                         tmp_path):
+    """Every frame half-matched its cylinder: each is pictured with its cost, the costs add up."""
+    path = pages["half_cylinders"] / "report.html"
+    load = browser.load(path, scale=0.5)
+    clean(load, path.resolve().as_uri())
+    assert "matched for half credit: centre 4.5 cm off" in load.text
+    assert "Systematic offset: Your centres sit a median 4.5 cm toward the camera" in load.text
+    ev = browser.call("Runtime.evaluate", returnByValue=True, expression=(
+        "JSON.stringify({imgs: Array.from(document.querySelectorAll('#frames figure img')).map("
+        "i => [i.complete, i.naturalWidth]), costs: Array.from(document.querySelectorAll("
+        "'#frames .cost-line')).map(c => [c.dataset.check, +c.dataset.points])})"))
+    got = json.loads(ev["result"]["value"])
+    assert len(got["imgs"]) == 3 and all(done and w == 640 for done, w in got["imgs"]), got
+    doc, _ = build("half_cylinders")
+    cyl = next(t for t in doc["tests"] if t["extra_data"]["check"] == "cylinder_f1")
+    lost = cyl["max_score"] - cyl["score"]
+    assert lost > 0 and all(p > 0 for _, p in got["costs"])
+    assert sum(p for c, p in got["costs"] if c == "cylinder_f1") == pytest.approx(lost, abs=1e-3)
+    not_blank(browser, load.png, tmp_path / "report-half-cylinders.png")
 
 
 def test_report_fits_a_phone(browser, pages, tmp_path):
