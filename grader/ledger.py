@@ -127,6 +127,11 @@ def _cm(v: Any) -> str:
     return f"{_num(v) * 100:.1f}"
 
 
+def credit_words(weight: float) -> str:
+    """``half credit``, ``no credit``, or ``credit 0.3``: what a match of this weight earned."""
+    return "half credit" if weight == 0.5 else "no credit" if weight == 0 else f"credit {weight:g}"
+
+
 def match_frame_units(row: dict[str, Any], truth: list[dict[str, Any]]
                       ) -> tuple[float, list[str]]:
     """A cylinder-matching frame's part of the F1's loss, and what it was made of.
@@ -159,7 +164,7 @@ def match_frame_units(row: dict[str, Any], truth: list[dict[str, Any]]
         off = f"centre {_cm(d.get('center_err'))} cm off"
         if d.get("toward_camera") is not None and abs(_num(d.get("toward_camera"))) >= 0.005:
             off += f" ({_cm(d.get('toward_camera'))} cm toward the camera)"
-        credit = "half credit" if w == 0.5 else f"credit {float(w):g}"
+        credit = credit_words(float(w))
         rerr = round(_num(d.get("radius_err")) * 100, 1) or 0.0  # never -0.0
         words.append(f"the {color or '?'} cylinder matched for {credit}: {off}, radius "
                      f"{rerr:+.1f} cm")
