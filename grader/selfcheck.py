@@ -18,6 +18,7 @@ from grader.yamlfile import load_yaml
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 OUTPUT_LINES = 8  # lines of each failed check's explanation printed
 FRAME_LINES = 5  # frames that lost points named under the report's path
+WHY_CHARS = 160  # of a frame's why on the terminal (the report has all of it)
 
 # What to look at first when a check fails; the check's own output says what was measured.
 HINTS = {
@@ -180,8 +181,10 @@ def print_frames(out: Path, stream: TextIO, shown: int = FRAME_LINES) -> None:
         costs = f.get("costs") or []
         why = costs[0].get("why", "") if costs else ""
         name = costs[0].get("name", "") if costs else ""
-        stream.write(f"           {f.get('recording')} frame {f.get('frame')}: "
-                     f"-{float(f.get('lost') or 0):.2f}: {name}: {why}\n")
+        if len(why) > WHY_CHARS:
+            why = why[: WHY_CHARS - 1].rsplit(" ", 1)[0] + " …"
+        stream.write(f"           {f.get('recording')} frame {f.get('frame')} "
+                     f"(-{float(f.get('lost') or 0):.2f}): {name}: {why}\n")
     if len(frames) > shown:
         stream.write(f"           (and {len(frames) - shown} more in the report)\n")
 
