@@ -424,12 +424,15 @@ def run_pictures(results: dict[str, Any], evidence: RunEvidence | None,
                 for f in (info or {}).get("frames") or [] if isinstance(f, dict) and "frame" in f}
     lost_rows, rest_rows = [], []
     for name, rt in truths.items():
-        if name == timing or name not in evidence.recordings or not rt.frames:
+        if name == timing or not rt.frames:
             continue
-        run = evidence.recordings[name]
-        by_stamp = {fr.stamp_ns: fr for fr in run.frames}
-        plane_topic = _stage_topic(evidence, name, details)
-        cand_topic = _candidate_topic(evidence, name, plane_topic)
+        run = evidence.recordings.get(name)
+        if run is None and not any(f.recording == name for f in ledger.frames):
+            continue
+        # A recording the node never got to is pictured too when its frames cost points.
+        by_stamp = {fr.stamp_ns: fr for fr in run.frames} if run is not None else {}
+        plane_topic = _stage_topic(evidence, name, details) if run is not None else None
+        cand_topic = _candidate_topic(evidence, name, plane_topic) if run is not None else None
         try:
             cam = fit_camera(rt.frames[0].cloud)
         except Exception:  # a picture must never fail a grade
