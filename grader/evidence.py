@@ -15,6 +15,7 @@ from grader.recordings.derivedcache import FrameStore
 from grader.recordings.model import Cloud
 from grader.recordings.pointindex import PointIndex
 from grader.recordings.truth import TruthFrame
+from grader.spill import SpillDict
 
 
 @dataclass
@@ -64,8 +65,9 @@ class PublishedCloud:
     fields: list[dict[str, Any]]
     cloud: Cloud | None  # None when it could not be decoded
     problem: str | None = None  # why it is malformed, if it is
-    # What the checks worked out from this cloud once (e.g. its rows matched to the input).
-    derived: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    # What the checks worked out from this cloud once (e.g. its rows matched to the input);
+    # its arrays are kept in the grade's spill files (grader.spill), not in the heap.
+    derived: dict[str, Any] = field(default_factory=SpillDict, repr=False, compare=False)
 
 
 @dataclass
@@ -180,8 +182,9 @@ class FrameTruth:
     cylinder_index: np.ndarray | None = None  # int16 per point: index into truth.cylinders or -1
     point_index: PointIndex | None = None  # the finite rows keyed by their bits (made on first use)
     finite: int | None = None  # how many points are finite (counted while decoding)
-    # Per-frame structures the checks share (box masks, grid cells), computed once.
-    derived: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
+    # Per-frame structures the checks share (box masks, grid cells), computed once; their
+    # arrays are kept in the grade's spill files (grader.spill), not in the heap.
+    derived: dict[Any, Any] = field(default_factory=SpillDict, repr=False, compare=False)
     # Where those structures are kept for the next grade (a cached recording's frames only).
     store: FrameStore | None = field(default=None, repr=False, compare=False)
 

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from grader import spill
 from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
@@ -266,6 +267,9 @@ class Pipeline:
                  parsed_root(_frame_root(self.opts))]
         if self.opts.bags:
             paths.append(self.opts.bags.resolve())
+        kept = spill.active()
+        if kept is not None:  # the published clouds and the checks' arrays of this grade
+            paths.append(kept.folder)
         paths += list(self.opts.forbidden_extra)
         return [p.resolve() for p in paths]
 

@@ -24,6 +24,7 @@ from grader.results import (
     write_results,
 )
 from grader.rubric import RubricError, load_rubric
+from grader.spill import spilling
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 
@@ -74,6 +75,20 @@ def grade(opts: GradeOptions) -> Graded:
         "submission_sha256": None,
     }
     try:
+        # The grade's large arrays (published clouds, what the checks derive per frame) live
+        # in files under tmp, mapped, until the report is written (grader.spill).
+        with spilling(tmp):
+            graded = _grade(opts, pipeline, tmp, progress, meta, started)
+            _render_report(graded, opts)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return graded
+
+
+def _grade(opts: GradeOptions, pipeline: Any, tmp: Path, progress: Progress,
+           meta: dict[str, Any], started: float) -> Graded:
+    """The pipeline's run and ``results.json``; a grader fault written as a fault result."""
+    try:
         _check_modules()
         state = pipeline.Pipeline(opts, tmp, progress, meta)
         checks, deductions, review, output = state.run()
@@ -98,9 +113,6 @@ def grade(opts: GradeOptions) -> Graded:
         doc["execution_time"] = round(time.monotonic() - started, 4)
         path = write_results(doc, opts.out)
         graded = Graded(doc, path, [], None, {"fault": tb}, True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    _render_report(graded, opts)
     return graded
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from grader.cache import touch
 from grader.evidence import FrameTruth, RecordingTruth
 from grader.recordings.derivedcache import FrameStore
 from grader.recordings.framecache import cache_key, fingerprint
@@ -79,6 +80,7 @@ def load_parsed(
                                      store=FrameStore(folder / DERIVED, i)))
     except (OSError, ValueError, KeyError, TypeError):
         return None
+    touch(folder)  # used now: pruned after the less recently used ones
     return RecordingTruth(name, str(path), frames)
 
 
@@ -93,12 +95,19 @@ class ParsedWriter:
     def __init__(self, path: Path, topic: str, truth_path: Path | None, root: Path) -> None:
         """Args: the recording, its topic and truth file (they key the folder); the cache root."""
         root.mkdir(parents=True, exist_ok=True)
+        self.source = fingerprint(path, topic)  # what `grader cache prune` checks it against
         self.dest = root / _key(path, topic, truth_path)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.", suffix=".part", dir=root))
         self.metas: list[dict] = []
 
     def add(self, fr: FrameTruth) -> None:
-        """Write one frame's cloud and point labels (frames in recording order)."""
+        """Write one frame's cloud and point labels (frames in recording order).
+
+        The frame's arrays are then replaced by read-only mappings of the files written, as
+        :func:`load_parsed` gives them: a first grade holds no more of its frames in memory
+        than a regrade does (the mappings stay valid when the folder is renamed, or removed
+        because another grade stored the recording first).
+        """
         i = len(self.metas)
         arrays = {"xyz": fr.cloud.xyz}
         if fr.cloud.rgb is not None:
@@ -107,8 +116,15 @@ class ParsedWriter:
         if labels:
             arrays["plane"] = fr.plane_index
             arrays["cyl"] = fr.cylinder_index
+        mapped = {}
         for n, a in arrays.items():
-            np.save(self.tmp / f"{n}{i}.npy", np.ascontiguousarray(a), allow_pickle=False)
+            path = self.tmp / f"{n}{i}.npy"
+            np.save(path, np.ascontiguousarray(a), allow_pickle=False)
+            mapped[n] = np.load(path, mmap_mode="r", allow_pickle=False).view(np.ndarray)
+        fr.cloud.xyz = mapped["xyz"]
+        fr.cloud.rgb = mapped.get("rgb")
+        if labels:
+            fr.plane_index, fr.cylinder_index = mapped["plane"], mapped["cyl"]
         self.metas.append({"index": fr.index, "stamp_ns": fr.stamp_ns, "height": fr.cloud.height,
                            "width": fr.cloud.width, "frame_id": fr.cloud.frame_id,
                            "has_rgb": fr.cloud.rgb is not None, "labels": labels,
@@ -120,8 +136,8 @@ class ParsedWriter:
         What this grade's checks derive (point indexes among them) then serves the next grade.
         """
         try:
-            (self.tmp / META).write_text(json.dumps({"format": FORMAT, "frames": self.metas}),
-                                         "utf-8")
+            (self.tmp / META).write_text(json.dumps({"format": FORMAT, "frames": self.metas,
+                                                     "source": self.source}), "utf-8")
             try:
                 os.rename(self.tmp, self.dest)
             except OSError:  # another grade stored it first: keep that one

@@ -166,7 +166,7 @@ class PointIndex:
             if got is None:
                 got = np.flatnonzero(finite_rows(self.xyz)).astype(np.int32)
                 if self.store is not None:  # e.g. the report's count of input points
-                    self.store.put(f"{self.name}-rows", got)
+                    got = self._put("rows", got)
             self._rows = got
         return self._rows
 
@@ -211,11 +211,19 @@ class PointIndex:
         group[order] = np.cumsum(new, dtype=np.int32) - 1
         # One representative row per key: the first in cloud order (ties sort by position).
         first = rows[order[new]]
-        self._sorted = (keys, first, group)
         if self.store is not None:  # the next grade of this recording reads them
-            for f, a in (("keys", keys), ("first", first), ("group", group)):
-                self.store.put(f"{self.name}-{f}", a)
+            keys, first, group = (self._put(f, a) for f, a in
+                                  (("keys", keys), ("first", first), ("group", group)))
+        self._sorted = (keys, first, group)
         return self._sorted
+
+    def _put(self, field: str, a: np.ndarray) -> np.ndarray:
+        """Keep ``a`` in the store; the store's mapping of it (as a regrade reads it), so the
+        grade holds it in the page cache rather than its heap, or ``a`` if it was not kept."""
+        assert self.store is not None
+        self.store.put(f"{self.name}-{field}", a)
+        got = self.store.get(f"{self.name}-{field}")
+        return got if got is not None and got.dtype == a.dtype and got.shape == a.shape else a
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays that define the index (everything but the cloud; made if need be)."""

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from grader import spill
 from grader.evidence import (
     FrameRun,
     GuardEvent,
@@ -877,7 +878,9 @@ class _Run:
             is_bigendian=c.get("is_bigendian") is True, point_step=pc.point_step,
             row_step=pc.row_step, data=data, is_dense=c.get("is_dense") is True)
         try:
-            pc.cloud = decode_cloud(msg)
+            # Kept in the grade's spill files, not the heap: every frame's clouds are read
+            # again by the checks and the report, long after this frame.
+            pc.cloud = spill.keep(decode_cloud(msg))
         except RecordingError as exc:
             pc.problem = str(exc)[:MAX_STR]
         return pc
