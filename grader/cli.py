@@ -23,6 +23,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str, str]] = {
     ("truth", "review"): ("grader.truthreview", "cli_truth_review", "picture the truth, flag doubts"),
     ("build", "student"): ("grader.build", "cli_build_student", "build the student edition"),
     ("gradescope", "build"): ("grader.gradescope", "cli_gradescope_build", "build autograder.zip"),
+    ("cache",): ("grader.cache", "cli_cache", "show the cache's size, prune or clear it"),
 }
 
 
@@ -86,6 +87,16 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--out", default=None, help="the page (default RECORDING.truth-review.html)")
     elif path == ("build", "student"):
         p.add_argument("--out", required=True)
+    elif path == ("cache",):
+        p.add_argument("action", nargs="?", default="show", choices=("show", "prune", "clear"),
+                       help="show (default): size per part; prune: stale and least recently "
+                            "used caches beyond the cap; clear: everything")
+        p.add_argument("--max", default=None,
+                       help="prune: the cap, e.g. 800M, 3G or 2x (the recordings served; "
+                            "default 2x)")
+        p.add_argument("--dry-run", action="store_true", help="prune: only say what would go")
+        p.add_argument("--keep-recordings", action="store_true",
+                       help="clear: keep the rendered recordings")
     elif path == ("gradescope", "build"):
         p.add_argument("--out", default="autograder.zip")
         p.add_argument("--rubric", default=None)

@@ -187,6 +187,12 @@ def cli_run(args: argparse.Namespace) -> int:
     from grader.summary import print_summary
 
     print_summary(graded.results, graded.results_path, sys.stdout)
+    if opts.frame_cache is None:  # a batch's child shares its batch's cache: never pruned here
+        from grader.cache import mb, prune_after_grade
+
+        res = prune_after_grade(None)  # only when $GRADER_CACHE_MAX sets a cap
+        if res is not None and res.removed:
+            print(f"cache: {mb(res.before)} -> {mb(res.after)} (kept within {mb(res.cap)})")
     return EXIT_FAULT if graded.grader_fault else EXIT_OK
 
 

@@ -18,6 +18,7 @@ from grader.yamlfile import load_yaml
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 OUTPUT_LINES = 8  # lines of each failed check's explanation printed
 FRAME_LINES = 5  # frames that lost points named under the report's path
+CACHE_CAP = "2x"  # the cache pruned after a check: twice the recordings it serves
 
 # What to look at first when a check fails; the check's own output says what was measured.
 HINTS = {
@@ -178,6 +179,17 @@ def print_frames(out: Path, stream: TextIO, shown: int = FRAME_LINES) -> None:
         stream.write(f"           (and {len(lost) - shown} more in the report)\n")
 
 
+def _prune_cache(stream: TextIO) -> None:
+    """Keep a student's cache within twice the recordings it serves (``$GRADER_CACHE_MAX``
+    sets another cap, ``0`` none): the next check remakes what was dropped."""
+    from grader.cache import mb, prune_after_grade
+
+    res = prune_after_grade(CACHE_CAP)
+    if res is not None and res.removed:
+        stream.write(f"cache: {mb(res.before)} -> {mb(res.after)} (kept within {mb(res.cap)}; "
+                     "`grader cache` shows it)\n")
+
+
 def cli_check(args: argparse.Namespace) -> int:
     """``grader check [PATH] [--out DIR] [--quick]``: the public checks on the public
     recordings (1280x720; the bundled 320x180 copies with ``--quick``)."""
@@ -222,6 +234,7 @@ def cli_check(args: argparse.Namespace) -> int:
         "your grade: the real grade runs more checks, on more recordings, with the reference's "
         "timing.\n"
     )
+    _prune_cache(stream)
     report = out / "report.html"
     stream.write(f"results: {graded.results_path}\n")
     if report.exists():

@@ -13,6 +13,7 @@ from grader.recordings.model import Cloud
 from grader.recordings.parsedcache import load_parsed, save_parsed
 from grader.recordings.pointindex import PointIndex
 from grader.recordings.truth import Cylinder, Plane, Truth, TruthFrame
+from grader.spill import is_mapped
 
 FLOOR = Plane("floor", [0.0, -1.0, 0.0, 0.30])
 WALL = Plane("wall", [0.0, 0.0, -1.0, 2.0])
@@ -188,6 +189,7 @@ def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path):
     want = PointIndex.build(xyz)
     q = xyz[[205, 301, 40]]
     # The first grade makes the index on its first search; the second reads it back.
+    made: dict[str, int] = {}
     for grade in range(2):
         back = load_parsed("r", bag, "/t", Truth([tf]), None, tmp_path / "parsed")
         assert back is not None
@@ -200,8 +202,14 @@ def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path):
         assert ix.made
         for f, a in want.arrays().items():
             assert np.array_equal(ix.arrays()[f], a), f
-            # Made by the first grade; mapped from the derived cache by the second.
-            assert ix.arrays()[f].flags.owndata == (grade == 0), (grade, f)
+            # Made by the first grade and kept in the derived cache, then held as the cache's
+            # mapping (not the heap) by both; the second grade reads it and makes nothing.
+            assert is_mapped(ix.arrays()[f]), (grade, f)
+            kept = fr.store._path(f"index-{f}")
+            if grade == 0:
+                made[f] = kept.stat().st_mtime_ns
+            else:
+                assert kept.stat().st_mtime_ns == made[f], f
 
 
 def _build_before(xyz: np.ndarray) -> dict[str, np.ndarray]:

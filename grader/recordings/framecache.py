@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from grader.cache import touch
 from grader.recordings import RecordingError
 from grader.recordings.model import DEFAULT_TOPIC, CloudMessage, Field
 from grader.recordings.reader import read_clouds
@@ -121,6 +122,7 @@ def write_frame_inputs(
     fp = fingerprint(recording_path, topic, max_frames)
     doc = _load_index(dest)
     if doc is not None and doc.get("source") == fp:
+        touch(dest)  # used now: pruned after the less recently used ones
         return doc["frames"]
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".part", dir=dest.parent))
@@ -272,7 +274,10 @@ def complete_cache(
     fp = fingerprint(recording_path, topic, max_frames)
     dest = Path(cache_root) / cache_key(fp)
     doc = _load_index(dest)
-    return dest if doc is not None and doc.get("source") == fp else None
+    if doc is None or doc.get("source") != fp:
+        return None
+    touch(dest)  # used now: pruned after the less recently used ones
+    return dest
 
 
 class _Stopped(Exception):
