@@ -20,12 +20,15 @@ the rest fits. A pruned cache is made again when a grade needs it (that grade is
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import json
 import os
 import re
 import shutil
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +38,7 @@ PARTS = {"full": "recordings", "frames": "frames", "frames-truth": "frames-truth
 CAP_FACTOR = 2.0  # the default cap: this many times the recordings served
 ENV_MAX = "GRADER_CACHE_MAX"  # a cap for the automatic pruning: "0" (off), "2x", "3G", "800M"
 USED = ".used"  # touched in a cache folder each time a grade uses it
+LOCK = ".lock"  # held shared by every running grade, exclusively by a prune
 LEFTOVER_AGE = 3600.0  # seconds before an unfinished folder is taken for an interrupted grade's
 _UNITS = {"": 1, "B": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 
@@ -81,8 +85,8 @@ class Usage:
         inside = str(self.root / "full")
         outside: dict[str, int] = {}
         for e in self.entries:
-            if e.part == PARTS["frames"] and e.source and not e.stale \
-                    and not e.source.startswith(inside):
+            if e.part in (PARTS["frames"], PARTS["frames-truth"]) and e.source \
+                    and not e.stale and not e.source.startswith(inside):
                 outside[e.source] = max(outside.get(e.source, 0), e.source_bytes)
         return own + sum(outside.values())
 
@@ -233,7 +237,7 @@ def usage(root: Path | None = None) -> Usage:
     if not root.is_dir():
         return u
     for p in sorted(root.iterdir()):
-        if p.is_symlink():
+        if p.is_symlink() or p.name in (LOCK,):
             continue
         if p.name == "full" and p.is_dir():
             u.entries += _full_entries(p, now)
@@ -244,6 +248,50 @@ def usage(root: Path | None = None) -> Usage:
         else:
             u.entries.append(Entry(p.name, p, size_of(p), _used(p)))
     return u
+
+
+@contextlib.contextmanager
+def in_use(root: Path | None = None) -> Iterator[None]:
+    """Hold the cache for a grade: a prune waits (or, after a grade, skips) while any runs.
+
+    Args:
+        root: The cache folder (default :func:`grader.resources.cache_dir`).
+    """
+    f = _lock_file(root)
+    try:
+        if f is not None:
+            fcntl.flock(f, fcntl.LOCK_SH)
+        yield
+    finally:
+        if f is not None:
+            f.close()  # releases the lock
+
+
+def _lock_file(root: Path | None):
+    from grader.resources import cache_dir
+
+    try:
+        return open((Path(root) if root is not None else cache_dir()) / LOCK, "a+b")
+    except OSError:
+        return None  # a read-only cache: nothing prunes it
+
+
+@contextlib.contextmanager
+def _exclusive(root: Path | None, wait: bool) -> Iterator[bool]:
+    """Yield whether the cache is ours alone (no grade running); wait for it if ``wait``."""
+    f = _lock_file(root)
+    if f is None:
+        yield False
+        return
+    try:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except OSError:
+            yield False
+            return
+        yield True
+    finally:
+        f.close()
 
 
 def parse_size(text: str, served: int) -> int:
@@ -274,24 +322,39 @@ class Pruned:
     before: int = 0
     after: int = 0
     cap: int = 0
+    busy: bool = False  # a grade was running: nothing pruned
 
 
 def prune(root: Path | None = None, cap: int | None = None, dry_run: bool = False,
-          keep: list[Path] | None = None) -> Pruned:
+          keep: list[Path] | None = None, wait: bool = True) -> Pruned:
     """Remove stale caches, then the least recently used ones until the cache fits ``cap``.
 
     Recordings rendered by the current generator are removed last, and only if the caches
     made from them are gone and the cap is still exceeded.
 
+    Waits while a grade is running (one may be reading any of the caches), or with
+    ``wait=False`` prunes nothing then.
+
     Args:
         root: The cache folder (default :func:`grader.resources.cache_dir`).
         cap: Bytes the whole cache may hold (default :func:`default_cap`).
         dry_run: Say what would be removed; remove nothing.
-        keep: Folders never removed (e.g. what the grade just written used).
+        keep: Folders never removed.
+        wait: Wait for running grades to end.
 
     Returns:
-        What was (or would be) removed, and the sizes before and after.
+        What was (or would be) removed, and the sizes before and after; ``busy`` when a grade
+        was running and nothing was pruned.
     """
+    with _exclusive(root, wait) as alone:
+        if not alone and not dry_run:
+            u = usage(root)
+            return Pruned(before=u.total, after=u.total, cap=default_cap(u) if cap is None
+                          else int(cap), busy=True)
+        return _prune(root, cap, dry_run, keep)
+
+
+def _prune(root: Path | None, cap: int | None, dry_run: bool, keep: list[Path] | None) -> Pruned:
     u = usage(root)
     cap = default_cap(u) if cap is None else int(cap)
     out = Pruned(before=u.total, cap=cap)
@@ -329,7 +392,15 @@ def prune(root: Path | None = None, cap: int | None = None, dry_run: bool = Fals
 
 
 def clear(root: Path | None = None, keep_recordings: bool = False) -> int:
-    """Remove the whole cache (or all but the rendered recordings); the bytes freed."""
+    """Remove the whole cache (or all but the rendered recordings); the bytes freed.
+
+    Waits for running grades to end first.
+    """
+    with _exclusive(root, True):
+        return _clear(root, keep_recordings)
+
+
+def _clear(root: Path | None, keep_recordings: bool) -> int:
     u = usage(root)
     freed = 0
     for e in u.entries:
@@ -358,7 +429,7 @@ def prune_after_grade(default: str | None, keep: list[Path] | None = None) -> Pr
     """
     try:
         cap = auto_cap(default)
-        return None if cap is None else prune(cap=cap, keep=keep)
+        return None if cap is None else prune(cap=cap, keep=keep, wait=False)
     except (OSError, GraderError):
         return None
 
@@ -401,7 +472,11 @@ def cli_cache(args: argparse.Namespace) -> int:
             return 0
         u = usage()
         cap = parse_size(args.max, u.recordings_served()) if getattr(args, "max", None) else None
-        res = prune(cap=cap, dry_run=bool(getattr(args, "dry_run", False)))
+        dry = bool(getattr(args, "dry_run", False))
+        res = prune(cap=cap, dry_run=dry, wait=False)
+        if res.busy:
+            print("a grade is using the cache: pruning when it is done", file=sys.stderr)
+            res = prune(cap=cap, dry_run=dry)
     except CacheError as exc:
         print(f"grader cache: {exc}", file=sys.stderr)
         return 2

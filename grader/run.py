@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from grader import __version__
+from grader.cache import in_use
 from grader.checks.base import CheckResult
 from grader.errors import GraderError
 from grader.evidence import RunEvidence
@@ -77,7 +78,8 @@ def grade(opts: GradeOptions) -> Graded:
     try:
         # The grade's large arrays (published clouds, what the checks derive per frame) live
         # in files under tmp, mapped, until the report is written (grader.spill).
-        with spilling(tmp):
+        # The cache is held while the grade reads it: `grader cache prune` waits for it.
+        with in_use(), spilling(tmp):
             graded = _grade(opts, pipeline, tmp, progress, meta, started)
             _render_report(graded, opts)
     finally:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -129,3 +130,37 @@ def test_size_parsing() -> None:
     assert cache.parse_size("123", 0) == 123
     with pytest.raises(cache.CacheError):
         cache.parse_size("-1G", 0)
+
+
+def test_a_running_grade_holds_the_cache(filled: tuple[Path, Path]) -> None:
+    root, _ = filled
+    n = len(cache.usage(root).entries)
+    with cache.in_use(root):  # as run.grade holds it: a prune after a grade skips
+        res = cache.prune(root, cap=1, wait=False)
+    assert res.busy and not res.removed and len(cache.usage(root).entries) == n
+    res = cache.prune(root, cap=1, wait=False)
+    assert not res.busy and len(res.removed) == n
+
+
+def test_check_prunes_its_cache_after_it(tmp_path: Path) -> None:
+    """A student's `grader check` leaves the cache within its cap (here 1x the recordings)."""
+    from graderun import SKELETON
+
+    from grader.recordings.generate import ensure_full
+    from grader.resources import cache_dir
+
+    timing = ensure_full("rgbd_bag_1")  # the lag check's full-resolution frames (rendered once)
+    root = tmp_path / "cache"
+    root.mkdir()
+    (root / "full").symlink_to(cache_dir() / "full")  # shared, not part of this cache's size
+    p = subprocess.run([sys.executable, "-m", "grader.cli", "check", str(SKELETON), "--quick",
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                       timeout=900, env=os.environ | {"GRADER_CACHE": str(root),
+                                                      "GRADER_CACHE_MAX": "1x"})
+    assert p.returncode == 0, p.stderr[-3000:]
+    line = next(ln for ln in p.stdout.splitlines() if ln.startswith("cache: "))
+    cap = line.split("kept within ")[1].split(";")[0]
+    served = cache.size_of(timing) + cache.size_of(RECORDINGS / "rgbd_bag_0") + cache.size_of(
+        RECORDINGS / "rgbd_bag_1") + cache.size_of(RECORDINGS / "rgbd_bag_2")
+    assert cap == cache.mb(served)  # 1x the recordings the check's caches were made from
+    assert 0 < cache.usage(root).total <= served
