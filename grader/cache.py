@@ -375,8 +375,14 @@ def _prune(root: Path | None, cap: int | None, dry_run: bool, keep: list[Path] |
     for e in u.entries:
         if e.stale and e.path.resolve() not in kept:
             drop(e, e.stale)
-    derived = sorted((e for e in u.entries if not e.stale and e.part in
-                      (PARTS["frames"], PARTS["frames-truth"])), key=lambda e: e.used)
+    # A recording's frames and its decoded frames go together (one without the other saves
+    # a grade little): least recently used recording first.
+    groups: dict[str, list[Entry]] = {}
+    for e in u.entries:
+        if not e.stale and e.part in (PARTS["frames"], PARTS["frames-truth"]):
+            groups.setdefault(e.source or str(e.path), []).append(e)
+    derived = [e for g in sorted(groups.values(), key=lambda g: max(x.used for x in g))
+               for e in g]
     others = sorted((e for e in u.entries if not e.stale and e.part not in PARTS.values()),
                     key=lambda e: e.used)
     recordings = sorted((e for e in u.entries if not e.stale and e.part == PARTS["full"]),
@@ -453,9 +459,9 @@ def print_usage(u: Usage, stream=sys.stdout) -> None:
         w(f"  {part:<{width}}  {mb(n):>8}  ({count} folder{'s' if count != 1 else ''}{extra})\n")
     w(f"  {'total':<{width}}  {mb(u.total):>8}\n")
     cap = default_cap(u)
-    ratio = f" ({u.total / served:.1f}x)" if served else ""
-    w(f"recordings served: {mb(served)}; the cache holds{ratio}; "
-      f"`grader cache prune` keeps it within {mb(cap)} ({CAP_FACTOR:g}x)\n")
+    ratio = f"; the cache is {u.total / served:.1f}x that" if served else ""
+    w(f"recordings served: {mb(served)}{ratio}; `grader cache prune` keeps it within "
+      f"{mb(cap)} ({CAP_FACTOR:g}x)\n")
 
 
 def cli_cache(args: argparse.Namespace) -> int:
@@ -483,7 +489,9 @@ def cli_cache(args: argparse.Namespace) -> int:
     verb = "would remove" if getattr(args, "dry_run", False) else "removed"
     for e, why in res.removed:
         rel = e.path.relative_to(u.root) if e.path.is_relative_to(u.root) else e.path
-        print(f"{verb} {rel} ({e.part}, {mb(e.bytes)}): {why}")
+        name = f"{rel.parent}/{rel.name[:12]}…" if len(rel.name) > 16 else str(rel)
+        src = f", of {Path(e.source).name}" if e.source else ""
+        print(f"{verb} {name} ({mb(e.bytes)}{src}): {why}")
     print(f"{mb(res.before)} -> {mb(res.after)} (cap {mb(res.cap)})")
     if not getattr(args, "dry_run", False):
         print_usage(usage())
