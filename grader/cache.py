@@ -381,18 +381,17 @@ def _prune(root: Path | None, cap: int | None, dry_run: bool, keep: list[Path] |
     for e in u.entries:
         if not e.stale and e.part in (PARTS["frames"], PARTS["frames-truth"]):
             groups.setdefault(e.source or str(e.path), []).append(e)
-    derived = [e for g in sorted(groups.values(), key=lambda g: max(x.used for x in g))
-               for e in g]
+    derived = sorted(groups.values(), key=lambda g: max(x.used for x in g))
     others = sorted((e for e in u.entries if not e.stale and e.part not in PARTS.values()),
                     key=lambda e: e.used)
     recordings = sorted((e for e in u.entries if not e.stale and e.part == PARTS["full"]),
                         key=lambda e: e.used)
-    for e in [*others, *derived, *recordings]:
+    for group in [*([e] for e in others), *derived, *([e] for e in recordings)]:
         if left <= cap:
             break
-        if e.path.resolve() in kept:
-            continue
-        drop(e, "least recently used, over the cap")
+        for e in group:
+            if e.path.resolve() not in kept:
+                drop(e, "least recently used, over the cap")
     out.after = left
     return out
 
