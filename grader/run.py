@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from grader import __version__
+from grader.cache import in_use
 from grader.checks.base import CheckResult
 from grader.errors import GraderError
 from grader.evidence import RunEvidence
@@ -24,6 +25,7 @@ from grader.results import (
     write_results,
 )
 from grader.rubric import RubricError, load_rubric
+from grader.spill import spilling
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 
@@ -74,6 +76,21 @@ def grade(opts: GradeOptions) -> Graded:
         "submission_sha256": None,
     }
     try:
+        # The grade's large arrays (published clouds, what the checks derive per frame) live
+        # in files under tmp, mapped, until the report is written (grader.spill).
+        # The cache is held while the grade reads it: `grader cache prune` waits for it.
+        with in_use(), spilling(tmp):
+            graded = _grade(opts, pipeline, tmp, progress, meta, started)
+            _render_report(graded, opts)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return graded
+
+
+def _grade(opts: GradeOptions, pipeline: Any, tmp: Path, progress: Progress,
+           meta: dict[str, Any], started: float) -> Graded:
+    """The pipeline's run and ``results.json``; a grader fault written as a fault result."""
+    try:
         _check_modules()
         state = pipeline.Pipeline(opts, tmp, progress, meta)
         checks, deductions, review, output = state.run()
@@ -98,9 +115,6 @@ def grade(opts: GradeOptions) -> Graded:
         doc["execution_time"] = round(time.monotonic() - started, 4)
         path = write_results(doc, opts.out)
         graded = Graded(doc, path, [], None, {"fault": tb}, True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    _render_report(graded, opts)
     return graded
 
 
@@ -175,6 +189,12 @@ def cli_run(args: argparse.Namespace) -> int:
     from grader.summary import print_summary
 
     print_summary(graded.results, graded.results_path, sys.stdout)
+    if opts.frame_cache is None:  # a batch's child shares its batch's cache: never pruned here
+        from grader.cache import mb, prune_after_grade
+
+        res = prune_after_grade(None)  # only when $GRADER_CACHE_MAX sets a cap
+        if res is not None and res.removed:
+            print(f"cache: {mb(res.before)} -> {mb(res.after)} (kept within {mb(res.cap)})")
     return EXIT_FAULT if graded.grader_fault else EXIT_OK
 
 

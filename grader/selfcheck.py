@@ -19,6 +19,7 @@ EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 OUTPUT_LINES = 8  # lines of each failed check's explanation printed
 FRAME_LINES = 5  # frames that lost points named under the report's path
 WHY_CHARS = 160  # of a frame's why on the terminal (the report has all of it)
+CACHE_CAP = "2x"  # the cache pruned after a check: twice the recordings it serves
 
 # What to look at first when a check fails; the check's own output says what was measured.
 HINTS = {
@@ -189,6 +190,17 @@ def print_frames(out: Path, stream: TextIO, shown: int = FRAME_LINES) -> None:
         stream.write(f"           (and {len(frames) - shown} more in the report)\n")
 
 
+def _prune_cache(stream: TextIO) -> None:
+    """Keep a student's cache within twice the recordings it serves (``$GRADER_CACHE_MAX``
+    sets another cap, ``0`` none): the next check remakes what was dropped."""
+    from grader.cache import mb, prune_after_grade
+
+    res = prune_after_grade(CACHE_CAP)
+    if res is not None and res.removed:
+        stream.write(f"cache: {mb(res.before)} -> {mb(res.after)} (kept within {mb(res.cap)}; "
+                     "`grader cache` shows it)\n")
+
+
 def cli_check(args: argparse.Namespace) -> int:
     """``grader check [PATH] [--out DIR] [--quick]``: the public checks on the public
     recordings (1280x720; the bundled 320x180 copies with ``--quick``)."""
@@ -233,6 +245,7 @@ def cli_check(args: argparse.Namespace) -> int:
         "your grade: the real grade runs more checks, on more recordings, with the reference's "
         "timing.\n"
     )
+    _prune_cache(stream)
     report = out / "report.html"
     stream.write(f"results: {graded.results_path}\n")
     if report.exists():
