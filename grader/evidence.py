@@ -85,7 +85,7 @@ class FrameRun:
     stamp_ns: int
     ok: bool
     seconds: float  # wall time of the callback, measured in the worker
-    cpu_seconds: float = 0.0
+    cpu_seconds: float = 0.0  # CPU time of the worker process (every thread) in the callback
     error: StudentError | None = None
     clouds: list[PublishedCloud] = field(default_factory=list)
     markers: list[MarkerData] = field(default_factory=list)
@@ -94,9 +94,51 @@ class FrameRun:
     # Seconds of the callback the ROS stand-in spent in its own code: "setters" (message
     # field assignment), "publish", "point_cloud2" (the sensor_msgs_py helpers).
     ros_seconds: dict[str, float] = field(default_factory=dict)
+    # Seconds of the callback the worker's thread was runnable but not running (another
+    # process had the CPU, or a CPU quota held it back); None when the kernel did not say.
+    run_delay: float | None = None
+    # For a frame the callback returned from publishing nothing: whether the node answered
+    # the same cloud fed again after a long pause (it skipped this one to keep up).
+    answered_later: bool = False
+    # The charged seconds of this frame in each timing run (the first is this one's): the
+    # least is its cost. Empty outside the timing frames.
+    costs: list[float] = field(default_factory=list)
 
     def clouds_on(self, topic: str) -> list[PublishedCloud]:
         return [c for c in self.clouds if c.topic == topic]
+
+    @property
+    def answered(self) -> bool:
+        """Whether the node published anything for this cloud."""
+        return bool(self.clouds or self.markers or self.publishes)
+
+    @property
+    def skipped(self) -> bool:
+        """A cloud the node chose to skip to keep up: the callback returned normally with
+        nothing published, and the node answered the same cloud when it came later."""
+        return self.ok and not self.answered and self.answered_later
+
+    @property
+    def charged(self) -> float:
+        """This run's seconds as charged: the CPU time the process used (all its threads),
+        but never more than the callback took on the clock (threads in parallel); the wall
+        time when no CPU time was measured."""
+        if self.cpu_seconds > 0:
+            return min(self.cpu_seconds, self.seconds) if self.seconds > 0 else self.cpu_seconds
+        return self.seconds
+
+    @property
+    def cost(self) -> float:
+        """The frame's cost: the least charged seconds over the timing runs."""
+        return min(self.costs) if self.costs else self.charged
+
+    @property
+    def waited(self) -> float:
+        """Seconds of the callback the node waited (sleep, I/O, a lock): off the CPU and not
+        waiting for one; 0 when the wait for a CPU is unknown."""
+        if self.run_delay is None:
+            return 0.0
+        return max(0.0, self.seconds - self.charged - self.run_delay)
 
 
 @dataclass
@@ -110,6 +152,7 @@ class RecordingRun:
     # Positions not run because the time budget ran out (a frame cut mid-callback too): the
     # grader's sample was too big, so they are not judged rather than charged.
     cut: list[int] = field(default_factory=list)
+    runs: int = 1  # times the frames were run (the timing frames: each cost the least of them)
 
 
 @dataclass

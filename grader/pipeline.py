@@ -18,6 +18,7 @@ from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
+from grader.timing_runs import REPEAT_SECONDS, repeat_timing
 
 if TYPE_CHECKING:
     from grader.options import GradeOptions
@@ -359,7 +360,12 @@ class Pipeline:
             # Capped, so a node too slow even for the timing frames leaves time for a sample.
             capped = dataclasses.replace(
                 limits, submission_seconds=TIMING_SHARE * limits.submission_seconds)
-            timing_ev = run_job(self._job(tasks, [], capped), progress=self.progress.frame)
+            timing_ev = repeat_timing(
+                lambda n, cap: run_job(self._job(self._timing_tasks(tasks, n), [],
+                                                 _capped(capped, cap)),
+                                       progress=self.progress.frame),
+                self.timing_name or "",
+                seconds=min(REPEAT_SECONDS, TIMING_SHARE * limits.submission_seconds))
         rec_tasks = self._frame_tasks(None)
         probes = self.probes()
         if timing_ev is not None and not (timing_ev.imported and timing_ev.constructed):
@@ -380,7 +386,9 @@ class Pipeline:
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
         per_frame = None
         if timing_rec is not None and timing_rec.frames:
-            per_frame = float(np.median([f.seconds for f in timing_rec.frames]))
+            # The same measure as the lag check's (CPU time, the least of the timing runs), so
+            # the frames judged do not move with the machine's load.
+            per_frame = float(np.median([f.cost for f in timing_rec.frames]))
         elif timing_rec is not None and timing_rec.cut:
             # Not one timing frame finished within the timing run's cap: at least that long.
             per_frame = TIMING_SHARE * limits.submission_seconds
@@ -455,7 +463,16 @@ class Pipeline:
         self.reference_skipped = "full point on raw times"
         return False
 
+    @staticmethod
+    def _timing_tasks(tasks: list, n: int | None) -> list:
+        """The timing tasks, fed their first ``n`` frames only (None: as they are)."""
+        import dataclasses
+
+        return tasks if n is None else [dataclasses.replace(t, max_frames=n) for t in tasks]
+
     def run_reference(self, timing_dir: Path | None) -> None:
+        import dataclasses
+
         from grader.sandbox.runner import SandboxJob, run_job
 
         if timing_dir is None or not self.opts.use_reference:
@@ -486,17 +503,43 @@ class Pipeline:
             ros_distro=self.ros_distro,
         )
         self.progress.step("reference", "timing the reference on the same frames")
-        self.reference_evidence = run_job(job)
+        tasks = job.frame_tasks
+        self.reference_evidence = repeat_timing(
+            lambda n, cap: run_job(dataclasses.replace(
+                job, frame_tasks=self._timing_tasks(tasks, n), limits=_capped(job.limits, cap))),
+            self.timing_name or "")
         self._timed("reference", t0)
 
+    def skipped_frames(self) -> dict[str, list[int]]:
+        """Per recording, the frames the node skipped to keep up (``FrameRun.skipped``).
+
+        This is where skipping is decided to be a throughput matter: the lag check alone
+        charges it (playback counts a skipped cloud as not answered), and the other checks do
+        not judge these frames. A skip is a frame whose callback returned normally with
+        nothing published that the node answered when fed again after a pause; a frame it
+        answers with nothing however it comes, or one that raised, stays judged and charged.
+        A node that never publishes has no skipped frame (it is not asked twice).
+        """
+        if self.evidence is None:
+            return {}
+        out = {}
+        for name in self.recordings:
+            run = self.evidence.recordings.get(name)
+            picked = [f.index for f in run.frames if f.skipped] if run is not None else []
+            if picked:
+                out[name] = picked
+        return out
+
     def graded_truths(self) -> dict[str, RecordingTruth]:
-        """The recordings' truth as judged: only the frames run when the node was sampled."""
+        """The recordings' truth as judged: the frames run (all, or the sample when the node
+        was sampled) less those the budget cut and those the node skipped to keep up."""
         import dataclasses
 
         out = {}
+        skipped = self.skipped_frames()
         for name, rec in self.recordings.items():
             picks = self.sampling.frames.get(name) if self.sampling else None
-            cut = set(self.budget_cut.get(name, ()))
+            cut = set(self.budget_cut.get(name, ())) | set(skipped.get(name, ()))
             rt = rec.truth
             if picks is not None or cut:
                 # A truth frame's index is its position in the recording, as the sample's are.
@@ -642,6 +685,14 @@ class Pipeline:
                 lines.append(f"The run was stopped: {run.stopped.short()}")
         if self.sampling is not None and (self.sampling.sampled or self.sampling.cut):
             lines.append(self.sampling.reason())
+        skipped = self.skipped_frames()
+        if skipped:
+            where = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in skipped.items())
+            lines.append(
+                f"Your node skipped {sum(len(v) for v in skipped.values())} frames to keep up "
+                f"({where}): the callback returned publishing nothing, and answered the same "
+                "cloud fed again after a pause. Skipping is charged once, by the lag check; "
+                "planes, cylinders, labels and ROS output are judged on the frames it answered.")
         for res in checks:
             lines.append(f"{res.name}: {res.score:g}/{res.max_score:g}")
         for d in deductions:
@@ -707,6 +758,12 @@ class Pipeline:
             out["frames_run"] = [k for k in fed if k not in set(cut or ())]
         if cut:
             out["frames_cut_by_budget"] = list(cut)
+        skipped = self.skipped_frames().get(name)
+        if skipped:
+            # Not judged: a throughput matter, charged by the lag check only.
+            out["frames_skipped"] = list(skipped)
+            base = out.get("frames_run", [f.index for f in frames])
+            out["frames_run"] = [k for k in base if k not in set(skipped)]
         return out
 
     def engine_meta(self) -> dict[str, Any]:
@@ -743,6 +800,16 @@ NO_REFERENCE = "No reference solution here: timing uses the plain 0.5x budget."
 
 def _reference_file() -> Path:
     return reference_dir() / "cylinder_node.py"
+
+
+def _capped(limits: Any, seconds: float | None) -> Any:
+    """``limits`` with the job's time at most ``seconds`` (None: as it is)."""
+    import dataclasses
+
+    if seconds is None:
+        return limits
+    return dataclasses.replace(limits, submission_seconds=min(limits.submission_seconds,
+                                                              seconds))
 
 
 def _points(frames_dir: Path | None) -> int:

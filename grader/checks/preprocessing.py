@@ -32,6 +32,7 @@ from grader.checks.timing import ros_time, simulate_playback
 from grader.evidence import ProbeSpec
 from grader.recordings.derivedcache import FrameStore, store_key
 from grader.recordings.pointindex import PointMatch
+from grader.timing_runs import spread as timing_spread
 
 BOX_METHODS = [
     "box_filter",
@@ -518,7 +519,14 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 
 @register("lag")
 def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
-    """No significant lag: simulated keep-last playback at the rubric's rate."""
+    """No significant lag: simulated keep-last playback at the rubric's rate.
+
+    A frame's cost is the CPU time the worker used in its callback (every thread, never more
+    than the callback took on the clock), the least of the timing runs; the reference's,
+    measured the same way on the same frames, stretches the budget on a slow machine. A cloud
+    the node skipped to keep up counts as processed but not answered. When the verdict is
+    within the measurement's own spread of a threshold, the higher one is given.
+    """
     full = float(params.get("full_fraction", 0.9))
     half = float(params.get("half_fraction", 0.5))
     timing = dict(ctx.timing_params or {})
@@ -537,37 +545,46 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         if "PointCloud2" in str(sub.get("type", "")) and sub.get("depth"):
             depth = int(sub["depth"])
             break
-    durations = [f.seconds for f in rec.frames]
+    durations = [f.cost for f in rec.frames]
+    skipped = [f.skipped for f in rec.frames]
     stamps = list(ctx.timing_stamps[: len(durations)]) or [
         int(i * 5e8) for i in range(len(durations))
     ]
+    ref = ctx.reference_timing if ctx.reference_timing and ctx.reference_timing.frames else None
     stretch, ref_median = 1.0, None
-    if ctx.reference_timing is not None and ctx.reference_timing.frames:
-        ref_median = float(np.median([f.seconds for f in ctx.reference_timing.frames]))
+    if ref is not None:
+        ref_median = float(np.median([f.cost for f in ref.frames]))
         stretch = max(1.0, ref_median / nominal)
-    scaled = [d / stretch for d in durations]
-    sim = simulate_playback(stamps, scaled, rate=rate, depth=depth, seconds=sim_seconds)
+    # The ratio of two measures spreads by both: the student's and the reference's.
+    spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
+
+    def play(factor: float) -> Any:
+        return simulate_playback(stamps, [d * factor / stretch for d in durations], rate=rate,
+                                 depth=depth, seconds=sim_seconds, skipped=skipped)
+
+    sim = play(1.0)
     res.details = {
         "durations": durations,
-        "reference_durations": [f.seconds for f in ctx.reference_timing.frames]
-        if ctx.reference_timing
-        else None,
+        "reference_durations": [f.cost for f in ref.frames] if ref is not None else None,
         "stamps": stamps,
         "rate": rate,
         "period": sim.period,
         "depth": depth,
         "stretch": stretch,
+        "measure": "cpu",
+        "skipped_frames": [f.index for f in rec.frames if f.skipped],
         "simulation": sim.to_dict(),
+        # Measured times, apart from what a regrade repeats exactly.
+        "seconds": {"wall": [f.seconds for f in rec.frames],
+                    "cpu": [f.cpu_seconds for f in rec.frames],
+                    "waited": [f.waited for f in rec.frames],
+                    "runs": rec.runs, "reference_runs": ref.runs if ref is not None else 0,
+                    "spread": round(spread, 4)},
     }
-    if ctx.reference_timing is not None and ctx.reference_timing.frames:
-        ref_sim = simulate_playback(
-            stamps,
-            [f.seconds / stretch for f in ctx.reference_timing.frames],
-            rate=rate,
-            depth=depth,
-            seconds=sim_seconds,
-        )
-        res.details["reference_simulation"] = ref_sim.to_dict()
+    if ref is not None:
+        res.details["reference_simulation"] = simulate_playback(
+            stamps, [f.cost / stretch for f in ref.frames], rate=rate, depth=depth,
+            seconds=sim_seconds).to_dict()
     # Speed only counts for a node that does the work: one that publishes nothing derived from
     # the cloud (the bare skeleton) is fast because it does nothing.
     worked = any(
@@ -576,30 +593,32 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         for f in rec.frames
     )
     res.details["did_work"] = worked
-    if not worked:
-        pass
-    elif sim.processed_fraction >= full and not sim.backlog_grows:
-        res.score = 1.0
-    elif sim.processed_fraction >= half:
-        res.score = 0.5
+
+    def verdict(p: Any) -> float:
+        if not worked:
+            return 0.0
+        if p.answered_fraction >= full and not p.backlog_grows:
+            return 1.0
+        return 0.5 if p.answered_fraction >= half else 0.0
+
+    res.score = verdict(sim)
+    edge = play(1.0 - min(spread, 0.5)) if spread > 0 and res.score < 1.0 and worked else None
+    on_edge = edge is not None and verdict(edge) > res.score
+    res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
+    runs = f"the least of {rec.runs} runs of each" if rec.runs > 1 else "one run of each"
     lines = [
-        f"Your callback took a median {med * 1000:.0f} ms per full-resolution frame "
-        f"(max {max(durations) * 1000:.0f} ms) on {len(durations)} frames.",
-        f"At --rate {rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
-        f"{depth}, replaying for {sim_seconds:.0f} s your node processes "
-        f"{sim.processed_fraction:.0%} of the clouds"
-        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."),
+        f"Measured: the CPU time your callback used (all threads, never more than it took on "
+        f"the clock), {runs} of the {len(durations)} full-resolution timing frames: a median "
+        f"{med * 1000:.0f} ms (max {max(durations) * 1000:.0f} ms).",
     ]
     if ref_median is not None:
+        ref_runs = f"least of {ref.runs} runs" if ref.runs > 1 else "one run"
         lines.append(
-            f"The reference took a median {ref_median * 1000:.0f} ms on the same frames "
-            f"in this run"
-            + (
-                f"; the machine is slow, so times were scaled by 1/{stretch:.2f}."
-                if stretch > 1
-                else "."
-            )
+            f"The reference used a median {ref_median * 1000:.0f} ms of CPU on the same frames "
+            f"({ref_runs}); its budget is {nominal * 1000:.0f} ms, so "
+            + (f"the machine is slow and your times were scaled by 1/{stretch:.2f}."
+               if stretch > 1 else "your times were not scaled (the machine is not slow).")
         )
     elif timing.get("reference_skipped") == "full point on raw times":
         lines.append(
@@ -608,10 +627,37 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         )
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")
+    lines.append(
+        f"At --rate {rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
+        f"{depth}, replaying for {sim_seconds:.0f} s your node answers "
+        f"{sim.answered_fraction:.0%} of the clouds"
+        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."))
+    if any(skipped):
+        which = ", ".join(str(f.index) for f in rec.frames if f.skipped)
+        lines.append(
+            f"It skipped {sum(skipped)} of {len(skipped)} timing clouds (frames {which}): the "
+            "callback returned publishing nothing, and answered the same cloud fed again after "
+            "a pause. Playback counts a skipped cloud as not answered; this is the only check "
+            "it costs (planes, cylinders and labels are judged on the frames answered).")
+    waits = [f.waited for f in rec.frames]
+    if float(np.median(waits)) > max(0.05, 0.25 * med):
+        lines.append(
+            f"Your callback also waited a median {float(np.median(waits)) * 1000:.0f} ms a frame "
+            "off the CPU (sleep, I/O or a lock): not charged here, but under ROS it delays the "
+            "next cloud as much as work does.")
+        res.review.append({"item": "lag", "why": "the callback waits a median "
+                           f"{float(np.median(waits)) * 1000:.0f} ms a frame off the CPU (sleep, "
+                           "I/O or a lock), which the CPU-time measure does not charge"})
     ros_lines, res.details["ros"] = ros_time(
         durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")))
     lines += ros_lines
-    lines.append(f"Full point at ≥ {full:.0%} processed with a flat backlog, half at ≥ {half:.0%}.")
+    lines.append(f"Full point at ≥ {full:.0%} answered with a flat backlog, half at ≥ {half:.0%}.")
+    if on_edge:
+        res.score = verdict(edge)
+        lines.append(
+            f"On the edge: {(1 - min(spread, 0.5)):.0%} of the times measured (their own spread "
+            f"between runs is {spread:.0%}) would earn {res.score:g}, so the higher verdict is "
+            "given.")
     if not worked:
         lines.append(
             "No point: on the timing frames your node published no stage cloud and no "

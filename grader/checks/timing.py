@@ -21,6 +21,9 @@ class Playback:
     queue_first_third: float
     queue_last_third: float
     processed_index: list[int] = field(default_factory=list)  # frame index per processed cloud
+    # Processed clouds the node answered (published for): a cloud it skipped to keep up was
+    # taken off the queue but never shown. Equal to ``processed`` when it skips none.
+    answered: int = -1
     arrivals: list[float] = field(default_factory=list)
     starts: list[float] = field(default_factory=list)
     dropped_at: list[float] = field(default_factory=list)
@@ -29,9 +32,17 @@ class Playback:
     def processed_fraction(self) -> float:
         return self.processed / self.arrived if self.arrived else 0.0
 
+    @property
+    def answered_fraction(self) -> float:
+        """The share of the clouds played that the node answered: what a TA watching RViz
+        sees updated."""
+        n = self.processed if self.answered < 0 else self.answered
+        return n / self.arrived if self.arrived else 0.0
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["processed_fraction"] = round(self.processed_fraction, 4)
+        d["answered_fraction"] = round(self.answered_fraction, 4)
         for key in ("arrivals", "starts", "dropped_at"):
             d[key] = [round(x, 4) for x in d[key][:400]]
         d["processed_index"] = d["processed_index"][:400]
@@ -39,7 +50,8 @@ class Playback:
 
 
 def simulate_playback(
-    stamps_ns: list[int], durations: list[float], *, rate: float, depth: int, seconds: float
+    stamps_ns: list[int], durations: list[float], *, rate: float, depth: int, seconds: float,
+    skipped: list[bool] | None = None,
 ) -> Playback:
     """Replay recorded stamps in a loop for ``seconds`` of playback and run the callback.
 
@@ -54,6 +66,8 @@ def simulate_playback(
         rate: Playback rate (0.5 for half speed).
         depth: Keep-last queue depth of the subscription.
         seconds: How long to replay.
+        skipped: Per frame, whether the node skips that cloud to keep up (it returns at once
+            and publishes nothing): processed, so it frees the queue, but not answered.
 
     Returns:
         The simulated outcome.
@@ -107,10 +121,13 @@ def simulate_playback(
     # A backlog "grows" when the queue is longer late in the replay than early on, or when
     # the queue overflowed at all: both mean the node falls behind the player.
     grows = bool(dropped) or (q_last - q_first) >= 1.0
+    skip = list(skipped or [])
+    answered = sum(1 for i in processed if not (i < len(skip) and skip[i]))
     return Playback(
         period=period,
         arrived=len(arrivals),
         processed=len(processed),
+        answered=answered,
         dropped=len(dropped),
         pending_at_end=len(queue),
         backlog_grows=grows,

@@ -22,6 +22,10 @@ from grader.sandbox.protocol import MAX_LOGS_PER_FRAME, MAX_PUBLISHES_PER_FRAME,
 
 DEFAULT_TOPIC = "/oakd/points"
 MAX_TIMER_CALLS = 20  # per timer between two frames
+# Simulated seconds between the end of a task and each retry of a frame the node answered with
+# nothing: longer than any throttle a node would use at 0.5x, so a node that skipped the frame
+# for time answers it now, and one that has nothing to say for this cloud stays silent.
+RETRY_PAUSE = 30.0
 
 
 class CallbackTimeout(BaseException):
@@ -62,6 +66,8 @@ class Driver:
         self.node: Any = None
         self.harness: Any = None
         self._armed = False
+        self.run_delay = 0.0  # runnable-but-not-running seconds of the last call (or -1)
+        self.answered = False  # whether the node has published on any frame of this worker
         self._built: dict[str, tuple[Any, str]] = {}
         self.exit: Callable[[int], None] = os._exit  # the real one, set before the guards
 
@@ -74,10 +80,16 @@ class Driver:
              ) -> tuple[bool, Any, BaseException | None, float, float]:
         """Call student code under the per-call limit.
 
+        The CPU seconds are the whole process's (every thread); ``self.run_delay`` is left
+        holding the seconds the calling thread waited to be scheduled (another process had
+        the CPU, or a cgroup quota held it back), or -1 when the kernel does not say.
+
         Returns:
             (ok, value, exception, wall seconds, cpu seconds), measured on the real clocks.
         """
         c = self.clock
+        with self.g.harness():
+            d0 = _run_delay()
         t0, p0 = c.real_perf(), c.real_process_time()
         self._armed = True
         with self.g.harness():
@@ -92,7 +104,11 @@ class Driver:
             self._armed = False
             with self.g.harness():
                 signal.setitimer(signal.ITIMER_REAL, 0)
-        return ok, value, exc, c.real_perf() - t0, c.real_process_time() - p0
+        wall, cpu = c.real_perf() - t0, c.real_process_time() - p0
+        with self.g.harness():
+            d1 = _run_delay()
+        self.run_delay = d1 - d0 if d0 >= 0 and d1 >= 0 else -1.0
+        return ok, value, exc, wall, cpu
 
     # -- errors ---------------------------------------------------------------------------
     def error(self, exc: BaseException) -> dict[str, Any]:
@@ -370,6 +386,7 @@ class Driver:
                 next_due[id(t)] = k * per
         if start > 0:
             note = (note + "; " if note else "") + "[grader] fresh node after a worker restart"
+        silent: list[int] = []  # frames the callback returned from without publishing
         for i in range(start, len(frames)):
             self.begin("frame", task=task["name"], index=i)
             head = heads[i]
@@ -382,6 +399,7 @@ class Driver:
             self.harness.set_time_ns(stamp0 + int(arrivals[i] * 1e9))
             self.ros_seconds()  # what came before this callback is not its own
             ok, _, exc, wall, cpu = self.call(sub.callback, msg)
+            delay = self.run_delay
             err = None if ok else self.error(exc)
             del msg
             # Timers that fall before the next frame's arrival run after this callback.
@@ -408,6 +426,8 @@ class Driver:
                     tok, _, texc, tw, tc = self.call(t.callback)
                     wall += tw
                     cpu += tc
+                    known = delay >= 0 and self.run_delay >= 0
+                    delay = delay + self.run_delay if known else -1.0
                     if not tok and err is None:
                         ok = False
                         err = self.error(texc)
@@ -417,15 +437,49 @@ class Driver:
                                       "times before the next frame; further calls skipped")
             frame = {"ev": "frame", "task": task["name"], "index": i,
                      "stamp_ns": int(head["stamp_ns"]), "ok": ok, "seconds": wall,
-                     "cpu_seconds": cpu, "error": err, "clouds": [], "markers": [],
-                     "publishes": [], "ros_seconds": self.ros_seconds()}
+                     "cpu_seconds": cpu, "run_delay": delay, "error": err, "clouds": [],
+                     "markers": [], "publishes": [], "ros_seconds": self.ros_seconds()}
             self._collect(frame)
             logs = self.drain_logs() + extra_logs
             if note:
                 logs.insert(0, note)
                 note = ""
             frame["logs"] = logs
+            if frame["clouds"] or frame["markers"] or frame["publishes"]:
+                self.answered = True
+            elif ok:
+                silent.append(i)
             self.emit(frame)
+        self.retry_silent(ti, task, frames, heads, silent, stamp0, arrivals[-1])
+
+    def retry_silent(self, ti: int, task: dict[str, Any], frames: list[tuple[str, str]],
+                     heads: list[dict[str, Any]], silent: list[int], stamp0: int,
+                     last: float) -> None:
+        """Feed again, after a long pause, each frame the callback returned from publishing
+        nothing; emits ``begin`` (phase retry) and ``retry`` with whether it answered now.
+
+        A node that skips clouds to keep up (it throttles on its clock) answers a cloud that
+        comes long after the last one; one with nothing to say for this cloud does not. What a
+        retry publishes is not kept: the frame is judged by its first feed only.
+        """
+        if not silent or not self.answered:  # a node that never answers is not asked twice
+            return
+        sub, _ = self._pick_subscription()
+        for k, i in enumerate(silent):
+            self.begin("retry", task=task["name"], index=i)
+            with self.g.harness():
+                msg = self._make_msg(heads[i], frames[i][1])
+            due = last + RETRY_PAUSE * (k + 1)
+            self.seeder.seed(int(self.job["seed"]), ti, i)
+            self.clock.arrive(due)
+            self.harness.set_time_ns(stamp0 + int(due * 1e9))
+            ok, _, _, _, _ = self.call(sub.callback, msg)
+            del msg
+            answered = bool(self.harness.drain())
+            self.drain_logs()
+            self.ros_seconds()
+            self.emit({"ev": "retry", "task": task["name"], "index": i, "ok": ok,
+                       "answered": answered})
 
     def ros_seconds(self) -> dict[str, float]:
         """Seconds the stand-in's setters, ``publish`` and ``point_cloud2`` took since the last
@@ -638,6 +692,16 @@ def harness_module(job: dict[str, Any]) -> Any:
     import rclpy._harness
 
     return rclpy._harness
+
+
+def _run_delay() -> float:
+    """Seconds this thread has waited runnable for a CPU (``/proc/thread-self/schedstat``,
+    which counts a cgroup quota's throttling too), or -1 when unreadable."""
+    try:
+        with open("/proc/thread-self/schedstat", "rb") as f:
+            return int(f.read().split()[1]) / 1e9
+    except (OSError, ValueError, IndexError):
+        return -1.0
 
 
 def _int(v: Any) -> int | None:

@@ -63,7 +63,8 @@ POLL = 0.02
 _KINDS = {"exception", "timeout", "memory", "crash", "exit", "killed", "missing", "not-run"}
 _ARRAY_NAME = re.compile(r"^arrays/a\d{1,3}_\d{5,8}\.npy$")
 _FAULT_LINE = re.compile(r'^\s*File "(.+)", line (\d+) in (.+)$')
-_PHASES = {"import", "construct", "frame", "timer", "probe"}
+_PHASES = {"import", "construct", "frame", "timer", "probe", "retry"}
+_FEEDING = ("frame", "timer", "retry")  # phases that feed a frame task's clouds
 
 
 def run_job(job: SandboxJob, *,
@@ -481,7 +482,7 @@ class _Run:
         began and cannot end within it (or the job's) at the node's speed: cut it now rather
         than spend the time on a frame that would be cut anyway."""
         r = self.running
-        if not r or r["phase"] not in ("frame", "timer"):
+        if not r or r["phase"] not in _FEEDING:
             return False
         task = self.job.frame_tasks[r["task_i"]]
         end = self.deadline if task.until_seconds is None else min(
@@ -498,7 +499,7 @@ class _Run:
         """Whether the worker died feeding frames (the node up), not importing or probing."""
         r = self.running
         if r is not None:
-            return r["phase"] in ("frame", "timer")
+            return r["phase"] in _FEEDING
         nxt = self._first_open()
         return self.att_import and self.constructs > 0 and nxt is not None and nxt["task"] < len(
             self.counts)
@@ -559,7 +560,9 @@ class _Run:
                 why = f"not run: the restarted worker failed to start the node ({err.message})"
             self._not_run(self._first_open(), why)
             return None
-        if phase in ("frame", "timer"):
+        if phase == "retry":
+            pass  # the frame keeps its first feed's result: published nothing
+        elif phase in ("frame", "timer"):
             t, i = r["task_i"], r["index"]
             self.frames[(t, i)] = FrameRun(index=self.picks[t][i], stamp_ns=self._stamp(t, i),
                                            ok=False,
@@ -689,7 +692,7 @@ class _Run:
             raise _Bad("bad phase")
         now = time.monotonic()
         r: dict[str, Any] = {"phase": phase, "t": now, "t0": now}
-        if phase in ("frame", "timer"):
+        if phase in _FEEDING:
             r["task_i"] = self._task_index(ev.get("task"))
             r["index"] = self._index(ev.get("index"), self.counts[r["task_i"]])
             if phase == "timer" and self.running and self.running.get("index") == r["index"]:
@@ -698,6 +701,15 @@ class _Run:
             r["index"] = self._index(ev.get("index"), len(self.job.probes))
         self.running = r
         self.last_begin = (phase if phase != "timer" else "frame", r.get("task_i"), r.get("index"))
+
+    def _on_retry(self, ev: dict[str, Any], attempt: int) -> None:
+        t = self._task_index(ev.get("task"))
+        i = self._index(ev.get("index"), self.counts[t])
+        self._expect(("retry", t, i))
+        self.running = None
+        fr = self.frames.get((t, i))
+        if fr is not None and fr.ok and not fr.answered:
+            fr.answered_later = ev.get("answered") is True
 
     def _expect(self, key: tuple[Any, ...]) -> None:
         # A result counts only for the item the worker said it started (a restarted worker
@@ -762,6 +774,9 @@ class _Run:
         fr = FrameRun(index=self.picks[t][i], stamp_ns=_int(ev.get("stamp_ns")),
                       ok=ev.get("ok") is True, seconds=_finite(ev.get("seconds")),
                       cpu_seconds=_finite(ev.get("cpu_seconds")))
+        delay = ev.get("run_delay")
+        if isinstance(delay, (int, float)) and not isinstance(delay, bool) and delay >= 0:
+            fr.run_delay = min(_finite(delay), fr.seconds)
         ros = ev.get("ros_seconds")
         if isinstance(ros, dict):  # the stand-in's own timing: only words in the lag output
             fr.ros_seconds = {_s(k, 40): min(_finite(v), fr.seconds)
