@@ -18,7 +18,7 @@ from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
-from grader.timing_runs import REPEAT_SECONDS, repeat_timing
+from grader.timing_runs import REPEAT_SECONDS, Subject, first_run, repeat_timing
 
 if TYPE_CHECKING:
     from grader.options import GradeOptions
@@ -360,19 +360,32 @@ class Pipeline:
             # Capped, so a node too slow even for the timing frames leaves time for a sample.
             capped = dataclasses.replace(
                 limits, submission_seconds=TIMING_SHARE * limits.submission_seconds)
-            timing_ev = repeat_timing(
+            student = first_run(
                 lambda n, cap: run_job(self._job(self._timing_tasks(tasks, n), [],
                                                  _capped(capped, cap)),
-                                       progress=self.progress.frame),
-                self.timing_name or "",
-                seconds=min(REPEAT_SECONDS, TIMING_SHARE * limits.submission_seconds))
+                                       progress=self.progress.frame))
+            timing_ev = student.first
         rec_tasks = self._frame_tasks(None)
         probes = self.probes()
         if timing_ev is not None and not (timing_ev.imported and timing_ev.constructed):
             # Import and construction would fail the same way again (and a hang twice).
+            self.reference_skipped = "no processing to time"
             self.evidence = _never_started(timing_ev, rec_tasks, probes)
             self._timed("student", t0)
             return
+        if timing_ev is not None:
+            # The reference's timing runs take turns with the student's, so the least of each
+            # is taken with the machine in the same states; both are measured before the rest.
+            subjects = [student]
+            t1 = time.monotonic()
+            reference = self.run_reference(timing_dir, timing_ev)
+            if reference is not None:
+                subjects.append(reference)
+            self.progress.step("timing", "the timing frames again: each frame's least cost")
+            repeat_timing(subjects, self.timing_name or "",
+                          seconds=min(REPEAT_SECONDS, TIMING_SHARE * limits.submission_seconds))
+            if reference is not None:
+                self._timed("reference", t1)
         probe_ev = None
         if probes:
             self.progress.step("run", f"{self.located.graded_file}: its methods on test points")
@@ -438,31 +451,6 @@ class Pipeline:
                 out[name] = {c.color for c in first.truth.cylinders}
         return out
 
-    def reference_needed(self) -> bool:
-        """Whether the lag check needs the reference's times to judge this node.
-
-        The reference only ever scales the node's times down (a slow machine), which can only
-        raise the lag score: a node with the full point on its raw times keeps it however fast
-        the reference is, and one that timed nothing (it crashed, or did no work) gets nothing
-        however slow the machine is; the reference is timed for neither (seconds a grade).
-        """
-        spec = next((c for c in self.rubric.checks(self.opts.public_only) if c.id == "lag"), None)
-        if spec is None:
-            self.reference_skipped = "the rubric has no lag check"
-            return False
-        fn = REGISTRY.get("lag")
-        if fn is None or self.evidence is None:
-            return True
-        raw = fn(self._context(None), dict(spec.params))
-        if not raw.details.get("durations") or not raw.details.get("did_work"):
-            # Nothing timed, or nothing done: no scale earns a point.
-            self.reference_skipped = "no processing to time"
-            return False
-        if raw.score < spec.points:
-            return True
-        self.reference_skipped = "full point on raw times"
-        return False
-
     @staticmethod
     def _timing_tasks(tasks: list, n: int | None) -> list:
         """The timing tasks, fed their first ``n`` frames only (None: as they are)."""
@@ -470,18 +458,35 @@ class Pipeline:
 
         return tasks if n is None else [dataclasses.replace(t, max_frames=n) for t in tasks]
 
-    def run_reference(self, timing_dir: Path | None) -> None:
+    def run_reference(self, timing_dir: Path | None, timing_ev: RunEvidence) -> Subject | None:
+        """Time the reference once on the timing frames, when the lag check needs it.
+
+        The lag check judges the node's cost against the reference's, measured alike on the
+        same frames. It is not timed for a node that timed no frame or did no work (nothing
+        earns the point then), nor without a lag check or a reference.
+
+        Returns:
+            The reference's first timing run, or None when it was not timed (and why is in
+            ``reference_skipped`` or the notes).
+        """
         import dataclasses
 
+        from grader.checks.preprocessing import did_work
         from grader.sandbox.runner import SandboxJob, run_job
 
+        if not any(c.id == "lag" for c in self.rubric.checks(self.opts.public_only)):
+            self.reference_skipped = "the rubric has no lag check"
+            return None
+        rec = timing_ev.recordings.get(self.timing_name or "")
+        if rec is None or not rec.frames or not did_work(rec):
+            self.reference_skipped = "no processing to time"
+            return None
         if timing_dir is None or not self.opts.use_reference:
-            return
+            return None
         ref = _reference_file()
         if not ref.is_file():
             self.notes.append(NO_REFERENCE)
-            return
-        t0 = time.monotonic()
+            return None
         ws = self.tmp / "reference"
         ws.mkdir(mode=0o700)  # never readable by a student's (nobody) process
         shutil.copy2(ref, ws / "cylinder_node.py")
@@ -504,11 +509,10 @@ class Pipeline:
         )
         self.progress.step("reference", "timing the reference on the same frames")
         tasks = job.frame_tasks
-        self.reference_evidence = repeat_timing(
-            lambda n, cap: run_job(dataclasses.replace(
-                job, frame_tasks=self._timing_tasks(tasks, n), limits=_capped(job.limits, cap))),
-            self.timing_name or "")
-        self._timed("reference", t0)
+        subject = first_run(lambda n, cap: run_job(dataclasses.replace(
+            job, frame_tasks=self._timing_tasks(tasks, n), limits=_capped(job.limits, cap))))
+        self.reference_evidence = subject.first
+        return subject
 
     def skipped_frames(self) -> dict[str, list[int]]:
         """Per recording, the frames the node skipped to keep up (``FrameRun.skipped``).
@@ -659,9 +663,8 @@ class Pipeline:
         self.load_recordings()
         timing_dir = self.timing_frames()
         self.run_student(timing_dir)
-        if self.reference_needed():
-            self.run_reference(timing_dir)
-        elif timing_dir is not None and self.opts.use_reference and not _reference_file().is_file():
+        if (timing_dir is not None and self.opts.use_reference and NO_REFERENCE not in self.notes
+                and not _reference_file().is_file()):
             # Said whether or not it was needed: the edition has no reference to scale by.
             self.notes.append(NO_REFERENCE)
         checks = self.run_checks()

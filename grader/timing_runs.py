@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,50 +17,73 @@ MAX_RUNS = 3  # timing runs of a node: the first and up to two more
 REPEAT_SECONDS = 12.0
 
 
-def repeat_timing(run_once: Callable[[int | None, float | None], RunEvidence], name: str, *,
-                  seconds: float = REPEAT_SECONDS, runs: int = MAX_RUNS) -> RunEvidence:
-    """Run the timing frames up to ``runs`` times and keep each frame's least charged cost.
+RunOnce = Callable[[int | None, float | None], RunEvidence]
 
-    Every run is a fresh worker with a fresh node fed the same frames at the same simulated
-    times, so a node that keeps state (a throttle, a frame counter) behaves as in the first
-    run, and nothing a later run does reaches what is graded: the evidence is the first run's,
-    with each frame's charged seconds of every run (``FrameRun.costs``) where that frame ended
-    the same way (no error, and published or not as in the first run).
+
+@dataclass
+class Subject:
+    """A node whose timing frames are run again: its first run and how to run it once more.
+
+    ``run_once(n, cap)`` runs the timing job once on its first ``n`` frames (None: all)
+    within ``cap`` seconds on the clock (None: the job's own limit); ``took`` is what the
+    first run took on the clock.
+    """
+
+    first: RunEvidence
+    run_once: RunOnce
+    took: float
+
+
+def first_run(run_once: RunOnce) -> Subject:
+    """Run the timing job once and keep what it took."""
+    t0 = time.monotonic()
+    ev = run_once(None, None)
+    return Subject(ev, run_once, time.monotonic() - t0)
+
+
+def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT_SECONDS,
+                  runs: int = MAX_RUNS) -> None:
+    """Run each subject's timing frames up to ``runs`` times, taking turns, and keep each
+    frame's least charged cost.
+
+    The subjects (the student's node, then the reference) take turns run by run, so both see
+    the machine in the same states and the least of each is taken in like conditions. Every
+    run is a fresh worker with a fresh node fed the same frames at the same simulated times,
+    so a node that keeps state (a throttle, a frame counter) behaves as in its first run, and
+    nothing a later run does reaches what is graded: the evidence stays the first run's, with
+    each frame's charged seconds of every run (``FrameRun.costs``) where that frame ended the
+    same way (no error, and published or not as in the first run).
 
     Args:
-        run_once: ``run_once(n, cap)`` runs the timing job once on its first ``n`` frames
-            (None: all) within ``cap`` seconds on the clock (None: the job's own limit).
+        subjects: The nodes, each with its first run done.
         name: The timing recording's name in the evidence.
-        seconds: What the runs after the first may take, on the clock.
-        runs: Most runs in all.
-
-    Returns:
-        The first run's evidence, its timing frames' ``costs`` filled and ``runs`` counted.
+        seconds: What the runs after the first may take on the clock, for each subject: a
+            slow node's later runs are cut to the frames that fit.
+        runs: Most runs of each subject in all.
     """
-    t0 = time.monotonic()
-    first = run_once(None, None)
-    took = time.monotonic() - t0
-    rec = first.recordings.get(name)
-    if rec is None or not rec.frames:
-        return first
-    for f in rec.frames:
-        f.costs = [f.charged] if f.ok else []
-    frame_wall = float(np.median([f.seconds for f in rec.frames]))
-    start = max(0.0, took - sum(f.seconds for f in rec.frames))  # a worker's start and end
-    spent, done = 0.0, 1
-    while done < runs:
-        room = seconds - spent - start
-        n = min(len(rec.frames), int(room // frame_wall) if frame_wall > 0 else len(rec.frames))
-        if n < 1:
-            break
-        t1 = time.monotonic()
-        again = run_once(None if n >= len(rec.frames) else n,
-                         max(1.0, seconds - spent)).recordings.get(name)
-        spent += time.monotonic() - t1
-        done += 1
-        _add_costs(rec, again)
-    rec.runs = done
-    return first
+    state = []
+    for sub in subjects:
+        rec = sub.first.recordings.get(name)
+        if rec is None or not rec.frames:
+            continue
+        for f in rec.frames:
+            f.costs = [f.charged] if f.ok else []
+        frame_wall = float(np.median([f.seconds for f in rec.frames]))
+        start = max(0.0, sub.took - sum(f.seconds for f in rec.frames))  # worker start, end
+        state.append({"sub": sub, "rec": rec, "wall": frame_wall, "start": start, "spent": 0.0})
+    for _ in range(runs - 1):
+        for st in state:
+            rec, frame_wall = st["rec"], st["wall"]
+            room = seconds - st["spent"] - st["start"]
+            n = min(len(rec.frames), int(room // frame_wall) if frame_wall > 0 else len(rec.frames))
+            if n < 1:
+                continue
+            t1 = time.monotonic()
+            again = st["sub"].run_once(None if n >= len(rec.frames) else n,
+                                       max(1.0, seconds - st["spent"]))
+            st["spent"] += time.monotonic() - t1
+            rec.runs += 1
+            _add_costs(rec, again.recordings.get(name))
 
 
 def _add_costs(rec: RecordingRun, again: RecordingRun | None) -> None:

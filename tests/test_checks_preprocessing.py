@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from evidence_factory import context, cylinder_marker, frame_run, frame_truth, published
 
 from grader.checks.common import SKELETON_BOX, in_box
@@ -122,23 +123,82 @@ def test_lag_calibrates_on_a_slow_machine():
         "timing:x", [frame_run(i, seconds=0.45) for i in range(8)], 8
     )
     res = check_lag(ctx, {})
-    assert res.details["stretch"] == 3.0
-    assert res.score == 1.0 and "scaled" in res.output
+    assert res.details["stretch"] == pytest.approx(3.0)
+    assert res.score == 1.0 and "scaled by 0.33" in res.output
 
 
-def test_full_point_on_raw_times_survives_any_reference_speed():
-    """Why the reference is timed only when raw times miss the lag point: scaling only helps."""
+def test_lag_verdict_rests_on_the_cost_relative_to_the_reference():
+    """The machine's speed scales the node and the reference alike: the verdict stays."""
     rng = np.random.default_rng(11)
     for _ in range(40):
-        base = float(rng.uniform(0.05, 2.5))
-        ctx = _timing_ctx(base)
-        for i, f in enumerate(ctx.run.recordings["timing:x"].frames):
-            f.seconds = base * float(rng.uniform(0.5, 1.5)) if i % 3 else base
-        raw = check_lag(ctx, {}).score
-        for ref_seconds in (0.01, 0.15, 0.4, 2.0):
+        base, ref = float(rng.uniform(0.05, 2.5)), float(rng.uniform(0.05, 0.5))
+        got = set()
+        for machine in (0.5, 1.0, 2.0, 3.0):
+            ctx = _timing_ctx(base * machine)
             ctx.timing_params["reference_nominal_seconds"] = 0.15
             ctx.reference_timing = RecordingRun(
-                "timing:x", [frame_run(i, seconds=ref_seconds) for i in range(8)], 8)
-            scaled = check_lag(ctx, {}).score
-            assert scaled >= raw, (base, ref_seconds, raw, scaled)
-            ctx.reference_timing = None
+                "timing:x", [frame_run(i, seconds=ref * machine) for i in range(8)], 8)
+            got.add(check_lag(ctx, {}).score)
+        assert len(got) == 1, (base, ref, got)
+
+
+def _set(ctx, **kw):
+    for f in ctx.run.recordings["timing:x"].frames:
+        for k, v in kw.items():
+            setattr(f, k, v)
+    return ctx
+
+
+def test_lag_charges_cpu_time_not_the_wait_for_a_cpu():
+    # 3 s on the clock, 0.3 s of it on the CPU and the rest waiting for one (a loaded machine).
+    ctx = _set(_timing_ctx(3.0), cpu_seconds=0.3, run_delay=2.7)
+    res = check_lag(ctx, {})
+    assert res.score == 1.0 and "median 300 ms" in res.output
+    assert "waited" not in res.output and not res.review
+    # The same 2.7 s off the CPU not waiting for one is the node's own wait (a sleep): said.
+    ctx = _set(_timing_ctx(3.0), cpu_seconds=0.3, run_delay=0.0)
+    res = check_lag(ctx, {})
+    assert res.score == 1.0 and "waited a median 2700 ms" in res.output
+    assert res.review and "off the CPU" in res.review[0]["why"]
+
+
+def test_lag_charges_threads_no_more_than_the_clock():
+    # Four threads busy for 0.5 s: 2 s of CPU time, charged as the 0.5 s it took.
+    res = check_lag(_set(_timing_ctx(0.5), cpu_seconds=2.0), {})
+    assert res.details["durations"] == [0.5] * 8 and res.score == 1.0
+
+
+def test_lag_keeps_the_least_of_the_runs():
+    ctx = _set(_timing_ctx(1.6), costs=[1.6, 0.3, 0.35])
+    ctx.run.recordings["timing:x"].runs = 3
+    res = check_lag(ctx, {})
+    assert res.score == 1.0 and "the least of 3 runs" in res.output
+
+
+def test_lag_on_the_edge_gives_the_higher_verdict():
+    # 1.05 s a frame: the backlog grows at one cloud a second, so half a point on its own.
+    alone = check_lag(_set(_timing_ctx(1.05), costs=[1.05]), {})
+    assert alone.score == 0.5 and "On the edge" not in alone.output
+    # The runs disagree by 5%: 1.0 s is within the measurement's spread, and keeps up.
+    ctx = _set(_timing_ctx(1.05), costs=[1.05, 1.1025, 1.3])
+    res = check_lag(ctx, {})
+    assert res.score == 1.0 and "On the edge" in res.output, res.output
+    assert res.details["seconds"]["on_edge"] is True
+    # Far from the threshold the spread changes nothing.
+    far = check_lag(_set(_timing_ctx(1.6), costs=[1.6, 1.68]), {})
+    assert far.score == 0.5 and "On the edge" not in far.output
+
+
+def test_lag_counts_skipped_clouds_as_not_answered():
+    ctx = _timing_ctx(0.1)
+    for f in ctx.run.recordings["timing:x"].frames[1::2]:
+        f.markers, f.publishes, f.answered_later = [], [], True  # silent; answered when fed again
+    res = check_lag(ctx, {})
+    assert res.details["skipped_frames"] == [1, 3, 5, 7]
+    assert res.details["simulation"]["processed_fraction"] == 1.0
+    assert 0.5 <= res.details["simulation"]["answered_fraction"] < 0.55
+    assert res.score == 0.5 and "skipped 4 of 8 timing clouds" in res.output
+    # Silent on those frames however they come (answered_later False): not a skip, not here.
+    for f in ctx.run.recordings["timing:x"].frames[1::2]:
+        f.answered_later = False
+    assert check_lag(ctx, {}).score == 1.0

@@ -29,7 +29,7 @@ from grader.checks.common import (
     take_rows,
 )
 from grader.checks.timing import ros_time, simulate_playback
-from grader.evidence import ProbeSpec
+from grader.evidence import ProbeSpec, RecordingRun
 from grader.recordings.derivedcache import FrameStore, store_key
 from grader.recordings.pointindex import PointMatch
 from grader.timing_runs import spread as timing_spread
@@ -517,15 +517,37 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 # -- lag at 0.5x -----------------------------------------------------------------------------
 
 
+def did_work(rec: RecordingRun) -> bool:
+    """Whether the node did the work on these frames: speed only counts for a node that does.
+
+    One that publishes nothing derived from the cloud (the bare skeleton) is fast because it
+    does nothing: no stage cloud with points and no cylinder marker added.
+
+    Args:
+        rec: The timing frames as run.
+
+    Returns:
+        Whether any frame published a non-empty cloud or added a cylinder marker.
+    """
+    return any(
+        any(c.cloud is not None and c.width * c.height > 0 for c in f.clouds)
+        or any(m.type == 3 and m.action == 0 for m in f.markers)
+        for f in rec.frames
+    )
+
+
 @register("lag")
 def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     """No significant lag: simulated keep-last playback at the rubric's rate.
 
     A frame's cost is the CPU time the worker used in its callback (every thread, never more
-    than the callback took on the clock), the least of the timing runs; the reference's,
-    measured the same way on the same frames, stretches the budget on a slow machine. A cloud
-    the node skipped to keep up counts as processed but not answered. When the verdict is
-    within the measurement's own spread of a threshold, the higher one is given.
+    than the callback took on the clock), the least of the timing runs. The reference's,
+    measured the same way on the same frames in turns with the node's, calibrates the
+    machine: the node's costs are scaled by the reference's budgeted median over its measured
+    one (slower machines stretch the budget, faster ones shrink it), so the verdict rests on
+    the node's cost relative to the reference's, which the machine's load and speed barely
+    move. A cloud the node skipped to keep up counts as processed but not answered. When the
+    verdict is within the measurement's own spread of a threshold, the higher one is given.
     """
     full = float(params.get("full_fraction", 0.9))
     half = float(params.get("half_fraction", 0.5))
@@ -554,7 +576,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     stretch, ref_median = 1.0, None
     if ref is not None:
         ref_median = float(np.median([f.cost for f in ref.frames]))
-        stretch = max(1.0, ref_median / nominal)
+        stretch = ref_median / nominal if ref_median > 0 else 1.0
     # The ratio of two measures spreads by both: the student's and the reference's.
     spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
 
@@ -585,13 +607,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         res.details["reference_simulation"] = simulate_playback(
             stamps, [f.cost / stretch for f in ref.frames], rate=rate, depth=depth,
             seconds=sim_seconds).to_dict()
-    # Speed only counts for a node that does the work: one that publishes nothing derived from
-    # the cloud (the bare skeleton) is fast because it does nothing.
-    worked = any(
-        any(c.cloud is not None and c.width * c.height > 0 for c in f.clouds)
-        or any(m.type == 3 and m.action == 0 for m in f.markers)
-        for f in rec.frames
-    )
+    worked = did_work(rec)
     res.details["did_work"] = worked
 
     def verdict(p: Any) -> float:
@@ -613,18 +629,13 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         f"{med * 1000:.0f} ms (max {max(durations) * 1000:.0f} ms).",
     ]
     if ref_median is not None:
-        ref_runs = f"least of {ref.runs} runs" if ref.runs > 1 else "one run"
+        ref_runs = f"the least of {ref.runs} runs" if ref.runs > 1 else "one run"
         lines.append(
-            f"The reference used a median {ref_median * 1000:.0f} ms of CPU on the same frames "
-            f"({ref_runs}); its budget is {nominal * 1000:.0f} ms, so "
-            + (f"the machine is slow and your times were scaled by 1/{stretch:.2f}."
-               if stretch > 1 else "your times were not scaled (the machine is not slow).")
-        )
-    elif timing.get("reference_skipped") == "full point on raw times":
-        lines.append(
-            "The reference was not timed: your raw times earn the full point, and scaling "
-            "them for a slow machine could only shorten them."
-        )
+            f"The reference, measured the same way ({ref_runs}), took a median "
+            f"{ref_median * 1000:.0f} ms on this machine against its budget of "
+            f"{nominal * 1000:.0f} ms, so your times were scaled by {1 / stretch:.2f}: your "
+            f"median is {med / ref_median:.1f}x the reference's, {med / stretch * 1000:.0f} ms "
+            "at its budget.")
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")
     lines.append(
