@@ -18,8 +18,9 @@ from the reference's measured callback, so the node answers 85-95% of the clouds
 - ``batch``: ``grader batch --jobs 2`` grading the node and a slow node beside it.
 
 ``--before DIR`` also grades with the code exported to DIR (``git archive main | tar -x -C DIR``),
-interleaved grade by grade with the current code so both see the same load; the old code runs
-from a small venv whose path file puts DIR first, so its sandbox workers run it too.
+interleaved grade by grade with this file's code so both see the same load; code other than
+the installed one runs from a small venv whose path file puts it first, so its sandbox workers
+run it too (run the bench from an export of a commit to keep editing meanwhile).
 
 It prints every grade (lag score, the share of clouds processed, the median measured cost per
 timing frame, the judged frames), then per node and code whether the verdict and the judged
@@ -65,8 +66,10 @@ def _bench_burn(n={n}):
 def _python_for(code: Path, tmp: Path) -> str:
     """A Python that imports ``grader`` from ``code``, in the grader and in its workers (the
     sandbox scrubs the worker's environment, so only a venv's path file reaches it)."""
-    if code.resolve() == REPO:
-        return sys.executable
+    import grader
+
+    if Path(grader.__file__).resolve().parents[1] == code.resolve():
+        return sys.executable  # the code this environment installed
     import site
     import sysconfig
 

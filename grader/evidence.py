@@ -120,13 +120,18 @@ class FrameRun:
 
     @property
     def charged(self) -> float:
-        """This run's seconds as charged: the CPU time the process used (all its threads),
-        but never more than the callback took on the clock (threads in parallel); the wall
-        time when no CPU time was measured."""
-        if self.cpu_seconds > 0:
-            return min(self.cpu_seconds, self.seconds) if self.seconds > 0 else self.cpu_seconds
-        return self.seconds
+        """This run's seconds as charged: the node's own time, not the machine's load.
 
+        The CPU time the process used (all its threads), but never more than the callback
+        took on the clock (threads in parallel), plus what it waited by its own doing (a
+        sleep, I/O, a lock: :attr:`waited`), which under ROS delays the next cloud as work
+        does; the time it waited for a CPU (another process's, a quota's) is not charged. The
+        wall time when no CPU time was measured.
+        """
+        if self.cpu_seconds <= 0:
+            return self.seconds
+        on_cpu = min(self.cpu_seconds, self.seconds) if self.seconds > 0 else self.cpu_seconds
+        return on_cpu + self.waited
     @property
     def cost(self) -> float:
         """The frame's cost: the least charged seconds over the timing runs."""
@@ -134,11 +139,11 @@ class FrameRun:
 
     @property
     def waited(self) -> float:
-        """Seconds of the callback the node waited (sleep, I/O, a lock): off the CPU and not
-        waiting for one; 0 when the wait for a CPU is unknown."""
-        if self.run_delay is None:
+        """Seconds of the callback the node waited by its own doing (sleep, I/O, a lock): off
+        the CPU and not waiting for one; 0 when the wait for a CPU is unknown."""
+        if self.run_delay is None or self.cpu_seconds <= 0:
             return 0.0
-        return max(0.0, self.seconds - self.charged - self.run_delay)
+        return max(0.0, self.seconds - min(self.cpu_seconds, self.seconds) - self.run_delay)
 
 
 @dataclass

@@ -348,7 +348,7 @@ class Pipeline:
         """
         import dataclasses
 
-        from grader.sampling import plan_sample, task_deadlines
+        from grader.sampling import plan_sample, task_deadlines, timing_speed
         from grader.sandbox.runner import run_job
 
         t0 = time.monotonic()
@@ -397,12 +397,10 @@ class Pipeline:
             probe_ev = run_job(self._job([], probes, capped), progress=self.progress.frame)
         left = limits.submission_seconds - (time.monotonic() - t0)
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
-        per_frame = None
-        if timing_rec is not None and timing_rec.frames:
-            # The same measure as the lag check's (CPU time, the least of the timing runs), so
-            # the frames judged do not move with the machine's load.
-            per_frame = float(np.median([f.cost for f in timing_rec.frames]))
-        elif timing_rec is not None and timing_rec.cut:
+        # The same measure as the lag check's (CPU time, the least of the timing runs), so
+        # the frames judged do not move with the machine's load.
+        per_frame = timing_speed(timing_rec)
+        if per_frame is None and timing_rec is not None and timing_rec.cut:
             # Not one timing frame finished within the timing run's cap: at least that long.
             per_frame = TIMING_SHARE * limits.submission_seconds
         if per_frame is not None:

@@ -28,7 +28,7 @@ class SamplePlan:
     """
 
     stride: int
-    per_frame_seconds: float  # the node's median callback on the timing frames
+    per_frame_seconds: float  # the node's median cost on the timing frames (timing_speed)
     estimate_seconds: float  # every frame of every graded recording at that speed
     budget_seconds: float
     frames: dict[str, list[int]] = field(default_factory=dict)  # positions fed, per recording
@@ -69,10 +69,10 @@ class SamplePlan:
     def _planned(self) -> str:
         est = f"{self.estimate_seconds:.0f} s"
         if not self.sampled:
-            return (f"Every frame was run: at a median {self.per_frame_seconds:.2f} s a frame "
+            return (f"Every frame was run: at a median {self.per_frame_seconds:.2f} s of CPU a frame "
                     f"the recordings take about {est}, within the {self.budget_seconds:.0f} s "
                     "left of the submission's time budget.")
-        head = (f"Your node took a median {self.per_frame_seconds:.2f} s a frame on the timing "
+        head = (f"Your node used a median {self.per_frame_seconds:.2f} s of CPU a frame on the timing "
                 f"frames, so every frame of the graded recordings would take about {est}, more "
                 f"than the {self.budget_seconds:.0f} s left of the submission's time budget. ")
         tail = ("Planes, cylinders, labels and ROS output are judged on those frames only, and "
@@ -108,6 +108,26 @@ class SamplePlan:
         }
 
 
+def timing_speed(rec: Any) -> float | None:
+    """The node's seconds a frame that sampling is planned on: the median over the timing
+    frames of each frame's cost, the lag check's own measure (the CPU time of the callback,
+    at most its wall time, the least of the timing runs), so the frames judged do not move
+    with the machine's load. The plan's other input, the seconds the recordings may take, is
+    the caller's (on the clock).
+
+    Args:
+        rec: The timing frames as run (``evidence.RecordingRun``).
+
+    Returns:
+        Seconds a frame, or None when no timing frame finished.
+    """
+    if rec is None or not rec.frames:
+        return None
+    costs = sorted(f.cost for f in rec.frames)
+    mid = len(costs) // 2
+    return costs[mid] if len(costs) % 2 else (costs[mid - 1] + costs[mid]) / 2
+
+
 def sample_positions(n: int, stride: int) -> list[int]:
     """The positions fed from a recording of ``n`` frames at ``stride``.
 
@@ -136,7 +156,8 @@ def plan_sample(per_frame_seconds: float, totals: dict[str, int], scale: dict[st
     (a node that is right, or wrong, on every frame scores the same either way).
 
     Args:
-        per_frame_seconds: The node's median callback seconds on the timing frames.
+        per_frame_seconds: The node's seconds a frame on the timing frames
+            (:func:`timing_speed`: CPU time, not the machine's load).
         totals: Frames per graded recording.
         scale: Per recording, the cost of one of its frames over a timing frame's.
         budget_seconds: Seconds the recordings may take.

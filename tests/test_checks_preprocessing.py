@@ -154,11 +154,13 @@ def test_lag_charges_cpu_time_not_the_wait_for_a_cpu():
     ctx = _set(_timing_ctx(3.0), cpu_seconds=0.3, run_delay=2.7)
     res = check_lag(ctx, {})
     assert res.score == 1.0 and "median 300 ms" in res.output
-    assert "waited" not in res.output and not res.review
-    # The same 2.7 s off the CPU not waiting for one is the node's own wait (a sleep): said.
+    assert "your callback waited" not in res.output and not res.review
+    # The same 2.7 s off the CPU not waiting for one is the node's own wait (a sleep): it
+    # delays the next cloud under ROS as work does, so it is charged, and said.
     ctx = _set(_timing_ctx(3.0), cpu_seconds=0.3, run_delay=0.0)
     res = check_lag(ctx, {})
-    assert res.score == 1.0 and "waited a median 2700 ms" in res.output
+    assert res.score == 0.0 and "median 3000 ms" in res.output
+    assert "a median 2700 ms a frame your callback waited" in res.output
     assert res.review and "off the CPU" in res.review[0]["why"]
 
 

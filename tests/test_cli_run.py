@@ -40,13 +40,11 @@ def test_reference_scores_full_marks_plus_bonus(setup):
     assert not failed, failed
     assert doc["score"] == 16.0
     assert doc["extra_data"]["deductions"] == []
-    # The reference is timed only when the node's raw times miss the lag point.
+    # A node that does the work is judged against the reference, timed alike on the same frames.
     ref, lag = doc["extra_data"]["reference"], next(t for t in doc["tests"] if "lag" in t["tags"])
-    if ref["timed"]:
-        assert ref["why_not"] is None and lag["extra_data"]["details"]["reference_durations"]
-    else:
-        assert ref["why_not"] == "full point on raw times"
-        assert "The reference was not timed" in lag["output"]
+    assert ref == {"timed": True, "why_not": None}
+    assert lag["extra_data"]["details"]["reference_durations"]
+    assert "The reference, measured the same way" in lag["output"]
 
 
 # Two whole grades of one submission (about 80 s): slow, run in CI with -m slow.

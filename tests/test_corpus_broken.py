@@ -192,11 +192,9 @@ def test_sleeping_on_wall_clock_time(corpus):
 
 
 # The timing run: two full-resolution frames of a small scene, replayed at 0.5x (1 s apart).
-# A sleep does not stretch with the machine's load as the reference's work does, so the lag is
-# judged on raw times here (a nominal no machine's reference exceeds: no scaling); scaled, a
-# loaded machine (reference 0.8 s a frame against 0.15) shrank the 4 s sleep under the 1 s period.
-TIMING = {"recording": "stress_wall", "frames": 2, "rate": 0.5, "queue_depth": 10,
-          "reference_nominal_seconds": 60.0}
+# A sleep is the node's own wait, charged as its time; the time a loaded machine keeps it
+# waiting for a CPU is not, so the 4 s sleep stays tens of times the reference's cost.
+TIMING = {"recording": "stress_wall", "frames": 2, "rate": 0.5, "queue_depth": 10}
 
 
 @pytest.fixture(scope="module")

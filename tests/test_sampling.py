@@ -6,10 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
-import yaml
 from graderun import REFERENCE, bags, grader, results, scores, small_rubric
 
-from grader.sampling import plan_sample, sample_positions, task_deadlines
+from grader.evidence import FrameRun, RecordingRun
+from grader.sampling import plan_sample, sample_positions, task_deadlines, timing_speed
 
 SLEEP_S = 3.0  # per callback: three clouds' worth of time at --rate 0.5
 RECORDING_SLEEP_S = 8.0  # per 320x180 callback of the node that is slower than it measured
@@ -53,7 +53,8 @@ def test_plan_takes_every_frame_when_it_fits_else_the_smallest_fitting_stride() 
 
 def _sleeping_reference(dest: Path, seconds: str) -> Path:
     """The reference, sleeping ``seconds`` (a Python expression over ``msg``) in every
-    callback before its work: correct, and as slow as asked."""
+    callback before its work: correct, and as slow as asked (a sleep is the node's own wait,
+    charged as its time)."""
     text = REFERENCE.read_text("utf-8")
     start = "        frame_id = msg.header.frame_id\n"
     assert start in text and "import math\n" in text
@@ -76,11 +77,6 @@ def test_a_slow_correct_node_is_sampled_and_loses_only_the_lag_point(tmp_path: P
     # 45 s, which cannot hold the 16 recorded frames at the node's measured speed, nor the 11
     # of a stride of 2, but holds the 7 of a stride of 4 with room to spare.
     rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=60)
-    doc = yaml.safe_load(rubric.read_text())
-    # A sleep does not stretch with the machine's load as the reference's work does: judge the
-    # lag on raw times (no machine is 400x slower than the reference's budgeted median).
-    doc["timing"]["reference_nominal_seconds"] = 60.0
-    rubric.write_text(yaml.safe_dump(doc, sort_keys=False))
     names = ["rgbd_bag_0", "rgbd_bag_1", "rgbd_bag_2"]
     bag_dir = bags(tmp_path, names)
     out = tmp_path / "out"
@@ -138,9 +134,6 @@ def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path:
     # Each recording's share of the time holds a worker start and at least one of its frames,
     # never all of them.
     rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=80)
-    doc = yaml.safe_load(rubric.read_text())
-    doc["timing"]["reference_nominal_seconds"] = 60.0  # a sleep does not stretch with load
-    rubric.write_text(yaml.safe_dump(doc, sort_keys=False))
     names = ["rgbd_bag_0", "rgbd_bag_1", "rgbd_bag_2"]
     out = tmp_path / "out"
     p = grader("run", str(_slower_on_the_recordings(tmp_path / "sub")), "--out", str(out),
@@ -170,3 +163,22 @@ def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path:
     assert 'id="budget-cut"' in html
     name, frames = next(iter(cut.items()))
     assert f"{name} frame" in html and ", ".join(map(str, frames)) in html
+
+
+def test_the_plan_rests_on_the_cpu_measure_not_the_load() -> None:
+    """The same node on an idle machine and under a 0.5-vCPU quota (twice the wall time, the
+    rest waiting for a CPU): the same speed, so the same frames are judged."""
+    def rec(wall_factor: float) -> RecordingRun:
+        frames = [FrameRun(i, 0, True, seconds=c * wall_factor, cpu_seconds=c,
+                           run_delay=c * (wall_factor - 1)) for i, c in enumerate([5.0, 5.2])]
+        return RecordingRun("timing", frames, 2)
+
+    idle, quota = timing_speed(rec(1.0)), timing_speed(rec(2.0))
+    assert idle == quota == pytest.approx(5.1)
+    totals = {"a": 10, "b": 4}
+    assert plan_sample(idle, totals, {}, 40.0).frames == plan_sample(quota, totals, {}, 40.0).frames
+    # The least of the timing runs is the frame's cost; threads are charged at most the clock.
+    fast = RecordingRun("timing", [FrameRun(0, 0, True, 9.0, 0.5, costs=[0.5, 0.4]),
+                                   FrameRun(1, 0, True, 0.3, 1.2)], 2)
+    assert timing_speed(fast) == pytest.approx((0.4 + 0.3) / 2)
+    assert timing_speed(None) is None and timing_speed(RecordingRun("t", [], 2)) is None

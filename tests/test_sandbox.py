@@ -174,6 +174,7 @@ def _strip(ev):
     for rec in d["recordings"].values():
         for f in rec["frames"]:
             f["seconds"] = f["cpu_seconds"] = 0
+            f["run_delay"] = None
             f["ros_seconds"] = {}  # measured times too
     for p in d["probes"].values():
         p["seconds"] = 0

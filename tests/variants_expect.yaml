@@ -48,14 +48,15 @@ variants:
     output: {markers: ["0.7071"]}
   bug_struct_decode:
     why: >
-      struct.unpack per point and field: seconds per full-resolution frame, against one cloud a
-      second at 0.5x. Lag is half or zero depending on the machine (the reference-calibrated
-      simulation decides); everything else is full.
-    scores: {lag: [0, 0.5]}
-    output: {lag: [backlog grows]}
+      struct.unpack per point and field: about 5 s of CPU per full-resolution frame, some 35
+      times the reference's, against one cloud a second at 0.5x: it answers under a quarter of
+      the clouds, so no lag point on any machine (the verdict rests on its CPU time over the
+      reference's, measured alike); everything else is full.
+    scores: {lag: 0}
+    output: {lag: [backlog grows, "x the reference's"]}
   bug_read_points_lists:
     why: As bug_struct_decode, decoding through read_points into a list of lists.
-    scores: {lag: [0, 0.5]}
+    scores: {lag: 0}
     output: {lag: [backlog grows]}
   bug_python_normals:
     why: >
@@ -78,15 +79,30 @@ variants:
       every frame is processed and nothing is lost.
     frames_ok: 6 of 6
     output: {stage_clouds: ["/pipeline/stage0_box: 6 of 6 clouds well-formed"]}
+  bug_throttle_every_other:
+    slow: false
+    why: >
+      Answers a cloud only 1.5 s after the last one it answered: at 0.5x it answers every
+      other cloud and returns at once on the rest, as RViz would show (markers updated every
+      other cloud). Fed again after a pause it answers those too, so they are skips to keep
+      up: the lag point alone charges them (half of the clouds answered: half a point), and
+      planes, cylinders and labels are judged on the frames it answered, in full.
+    scores: {lag: 0.5}
+    frames_ok: 6 of 6
+    output:
+      lag: ["skipped 1 of 2 timing clouds", "answers 51% of the clouds"]
+      run: ["skipped 2 frames to keep up (rgbd_bag_2 1, 3)", "judged on the frames it answered"]
   bug_early_return:
     why: >
       Publishes nothing when under 300 points survive plane removal: all 4 rgbd_bag_0 frames
       (about 220 left), none of rgbd_bag_2 (about 700). Plane removal passes 4 of 8 frames (1.5);
       detection finds 12 of 16 cylinders with full precision: F1 0.857, 5 x 0.857 / 0.9 = 4.76.
-      Nothing else is charged.
+      Nothing else is charged. Silent whenever those clouds come, they are not skips to keep
+      up: they stay judged.
     bags: [rgbd_bag_0, rgbd_bag_2]
     scores: {plane_removal: 1.5, cylinder_f1: [4.75, 4.77]}
     output: {plane_removal: ["rgbd_bag_0 frame 0: no point cloud was published"]}
+    not_output: {run: ["to keep up"], lag: [skipped]}
   bug_crash_on_detection:
     slow: false
     why: >

@@ -541,7 +541,8 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     """No significant lag: simulated keep-last playback at the rubric's rate.
 
     A frame's cost is the CPU time the worker used in its callback (every thread, never more
-    than the callback took on the clock), the least of the timing runs. The reference's,
+    than the callback took on the clock) plus what it waited by its own doing (a sleep, I/O),
+    not the wait for a CPU; the least of the timing runs. The reference's,
     measured the same way on the same frames in turns with the node's, calibrates the
     machine: the node's costs are scaled by the reference's budgeted median over its measured
     one (slower machines stretch the budget, faster ones shrink it), so the verdict rests on
@@ -625,8 +626,9 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     runs = f"the least of {rec.runs} runs of each" if rec.runs > 1 else "one run of each"
     lines = [
         f"Measured: the CPU time your callback used (all threads, never more than it took on "
-        f"the clock), {runs} of the {len(durations)} full-resolution timing frames: a median "
-        f"{med * 1000:.0f} ms (max {max(durations) * 1000:.0f} ms).",
+        f"the clock) and any time it waited by itself, not for a CPU; {runs} of the "
+        f"{len(durations)} full-resolution timing frames: a median {med * 1000:.0f} ms "
+        f"(max {max(durations) * 1000:.0f} ms).",
     ]
     if ref_median is not None:
         ref_runs = f"the least of {ref.runs} runs" if ref.runs > 1 else "one run"
@@ -653,12 +655,12 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     waits = [f.waited for f in rec.frames]
     if float(np.median(waits)) > max(0.05, 0.25 * med):
         lines.append(
-            f"Your callback also waited a median {float(np.median(waits)) * 1000:.0f} ms a frame "
-            "off the CPU (sleep, I/O or a lock): not charged here, but under ROS it delays the "
-            "next cloud as much as work does.")
+            f"Of that, a median {float(np.median(waits)) * 1000:.0f} ms a frame your callback "
+            "waited off the CPU by its own doing (sleep, I/O or a lock), not for a CPU: it is "
+            "charged, as under ROS it delays the next cloud just as work does.")
         res.review.append({"item": "lag", "why": "the callback waits a median "
                            f"{float(np.median(waits)) * 1000:.0f} ms a frame off the CPU (sleep, "
-                           "I/O or a lock), which the CPU-time measure does not charge"})
+                           "I/O or a lock), charged as its own time"})
     ros_lines, res.details["ros"] = ros_time(
         durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")))
     lines += ros_lines
