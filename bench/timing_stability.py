@@ -66,10 +66,10 @@ def _bench_burn(n={n}):
 def _python_for(code: Path, tmp: Path) -> str:
     """A Python that imports ``grader`` from ``code``, in the grader and in its workers (the
     sandbox scrubs the worker's environment, so only a venv's path file reaches it)."""
-    import grader
-
-    if Path(grader.__file__).resolve().parents[1] == code.resolve():
-        return sys.executable  # the code this environment installed
+    installed = subprocess.run([sys.executable, "-I", "-c", "import grader; print(grader.__file__)"],
+                               capture_output=True, text=True).stdout.strip()
+    if installed and Path(installed).resolve().parents[1] == code.resolve():
+        return sys.executable  # the code this environment installed (what its workers run)
     import site
     import sysconfig
 
@@ -287,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
                 nominal = 0.15
                 if got["scaled"] and got["scaled"] > nominal:
                     iterations = int(iterations * (target - nominal) / (got["scaled"] - nominal))
+                if got["scaled"] is None:
+                    raise SystemExit(f"the calibration grade measured nothing: {got}")
                 print(f"threshold node: {iterations} loop iterations added to the reference's "
                       f"callback for a {target:.2f} s scaled callback ({TARGET_SHARE:.0%} "
                       f"answered at 0.5x; the first guess measured {got['scaled']:.2f} s)",

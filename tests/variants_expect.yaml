@@ -48,14 +48,19 @@ variants:
     output: {markers: ["0.7071"]}
   bug_struct_decode:
     why: >
-      struct.unpack per point and field: about 5 s of CPU per full-resolution frame, some 35
-      times the reference's, against one cloud a second at 0.5x: it answers under a quarter of
-      the clouds, so no lag point on any machine (the verdict rests on its CPU time over the
-      reference's, measured alike); everything else is full.
-    scores: {lag: 0}
+      struct.unpack per point and field: about 2 s of CPU per full-resolution frame (some 5 s
+      on the clock of a loaded machine), 12.5 to 14 times the reference's: 1.9 to 2.1 s at the
+      reference's budgeted 150 ms, where playback at one cloud a second answers about half of
+      them. The verdict rests on its CPU time over the reference's, measured alike, and within
+      the measurement's spread (at least 5%) of the half threshold the higher verdict is
+      given: half a point on every machine. Everything else is full.
+    scores: {lag: 0.5}
     output: {lag: [backlog grows, "x the reference's"]}
   bug_read_points_lists:
-    why: As bug_struct_decode, decoding through read_points into a list of lists.
+    why: >
+      As bug_struct_decode, decoding through read_points into a list of lists: about 20 times
+      the reference's CPU time, 3 s at its budget, a third of the clouds answered: no lag point
+      on any machine.
     scores: {lag: 0}
     output: {lag: [backlog grows]}
   bug_python_normals:

@@ -517,6 +517,10 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 # -- lag at 0.5x -----------------------------------------------------------------------------
 
 
+EDGE_FLOOR = 0.05  # the least spread a lag measurement is taken to have
+EDGE_CAP = 0.10  # the most
+
+
 def did_work(rec: RecordingRun) -> bool:
     """Whether the node did the work on these frames: speed only counts for a node that does.
 
@@ -578,8 +582,11 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     if ref is not None:
         ref_median = float(np.median([f.cost for f in ref.frames]))
         stretch = ref_median / nominal if ref_median > 0 else 1.0
-    # The ratio of two measures spreads by both: the student's and the reference's.
+    # The ratio of two measures spreads by both: the student's and the reference's; at least
+    # EDGE_FLOOR (how far the least of a few runs moves between grades on a shared machine,
+    # bench/timing_stability.py) and at most EDGE_CAP (a noisier measure earns no more).
     spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
+    band = min(max(spread, EDGE_FLOOR), EDGE_CAP)
 
     def play(factor: float) -> Any:
         return simulate_playback(stamps, [d * factor / stretch for d in durations], rate=rate,
@@ -602,7 +609,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
                     "cpu": [f.cpu_seconds for f in rec.frames],
                     "waited": [f.waited for f in rec.frames],
                     "runs": rec.runs, "reference_runs": ref.runs if ref is not None else 0,
-                    "spread": round(spread, 4)},
+                    "spread": round(spread, 4), "band": round(band, 4)},
     }
     if ref is not None:
         res.details["reference_simulation"] = simulate_playback(
@@ -619,7 +626,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         return 0.5 if p.answered_fraction >= half else 0.0
 
     res.score = verdict(sim)
-    edge = play(1.0 - min(spread, 0.5)) if spread > 0 and res.score < 1.0 and worked else None
+    edge = play(1.0 - band) if res.score < 1.0 and worked else None
     on_edge = edge is not None and verdict(edge) > res.score
     res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
@@ -668,9 +675,10 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     if on_edge:
         res.score = verdict(edge)
         lines.append(
-            f"On the edge: {(1 - min(spread, 0.5)):.0%} of the times measured (their own spread "
-            f"between runs is {spread:.0%}) would earn {res.score:g}, so the higher verdict is "
-            "given.")
+            f"On the edge: {1 - band:.0%} of the times measured would earn {res.score:g}, and "
+            f"that is within the measurement's own spread ({band:.0%}: its runs disagree by "
+            f"{spread:.0%}; counted as at least {EDGE_FLOOR:.0%} and at most {EDGE_CAP:.0%}), so "
+            "the higher verdict is given.")
     if not worked:
         lines.append(
             "No point: on the timing frames your node published no stage cloud and no "
