@@ -50,7 +50,9 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
 
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
-TARGET_SHARE = 0.90  # of the clouds the threshold node answers at 0.5x
+# Of the clouds the threshold node answers at 0.5x: inside the 85-95%, and clear of the
+# lag check's edge band (5% under the full point's 1.03 s a frame is 1.08 s, 90%).
+TARGET_SHARE = 0.86
 SPIN = "import signal, sys\nsignal.signal(signal.SIGTERM, lambda *a: sys.exit(0))\nwhile True:\n    pass\n"
 # The fixed CPU cost added to the reference's callback: a loop of a fixed length (no memory
 # traffic, so its CPU time is what the machine's speed makes it).

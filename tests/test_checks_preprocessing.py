@@ -178,24 +178,20 @@ def test_lag_keeps_the_least_of_the_runs():
 
 
 def test_lag_on_the_edge_gives_the_higher_verdict():
-    # 1.1 s a frame: the backlog grows at one cloud a second, so half a point on its own.
-    alone = check_lag(_set(_timing_ctx(1.1), costs=[1.1]), {})
-    assert alone.score == 0.5 and "On the edge" not in alone.output
-    # The runs disagree by 8%: 1.01 s is within the measurement's spread, and keeps up.
-    ctx = _set(_timing_ctx(1.1), costs=[1.1, 1.188, 1.3])
-    res = check_lag(ctx, {})
+    # 1.1 s a frame: the backlog grows at one cloud a second, so half a point.
+    far = check_lag(_set(_timing_ctx(1.1), costs=[1.1, 1.3]), {})
+    assert far.score == 0.5 and "On the edge" not in far.output
+    # 1.05 s: within the measurement's spread (5%) of keeping up at 0.9975 s, so the full point.
+    res = check_lag(_set(_timing_ctx(1.05), costs=[1.05, 1.0815]), {})
     assert res.score == 1.0 and "On the edge" in res.output, res.output
     assert res.details["seconds"]["on_edge"] is True
-    assert res.details["seconds"]["band"] == pytest.approx(0.08)
-    # However the runs agree, the band is at least 5%: 1.05 s (backlog growing) keeps up at
-    # 0.9975 s; and however they disagree, at most 10%: 1.2 s does not at 1.08 s.
-    assert check_lag(_set(_timing_ctx(1.05), costs=[1.05, 1.05]), {}).score == 1.0
-    assert check_lag(_set(_timing_ctx(1.2), costs=[1.2, 1.8]), {}).score == 0.5
-    # Far from the threshold the spread changes nothing; the half threshold has its edge too.
-    far = check_lag(_set(_timing_ctx(1.6), costs=[1.6, 1.7]), {})
-    assert far.score == 0.5 and "On the edge" not in far.output
+    assert res.details["seconds"]["spread"] == pytest.approx(0.03)
+    assert "its runs in this one disagree by 3%" in res.output
+    # The band does not move with how much the runs disagree: where it starts is fixed.
+    assert check_lag(_set(_timing_ctx(1.1), costs=[1.1, 1.8]), {}).score == 0.5
+    # The half threshold has its edge too (2.01 s answers under half of the clouds).
     assert check_lag(_set(_timing_ctx(2.08), costs=[2.08]), {}).score == 0.5
-    assert check_lag(_set(_timing_ctx(2.5), costs=[2.5, 3.0]), {}).score == 0.0
+    assert check_lag(_set(_timing_ctx(2.2), costs=[2.2]), {}).score == 0.0
 
 
 def test_lag_counts_skipped_clouds_as_not_answered():

@@ -517,8 +517,10 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 # -- lag at 0.5x -----------------------------------------------------------------------------
 
 
-EDGE_FLOOR = 0.05  # the least spread a lag measurement is taken to have
-EDGE_CAP = 0.10  # the most
+# The lag measurement's own spread: how far a node's least-of-runs cost over the reference's
+# moves between grades of it on a loaded, a quota'd and an idle machine (bench/timing_stability.py).
+# A verdict that costs this much less would raise is given the higher one ("on the edge").
+EDGE = 0.05
 
 
 def did_work(rec: RecordingRun) -> bool:
@@ -582,11 +584,11 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     if ref is not None:
         ref_median = float(np.median([f.cost for f in ref.frames]))
         stretch = ref_median / nominal if ref_median > 0 else 1.0
-    # The ratio of two measures spreads by both: the student's and the reference's; at least
-    # EDGE_FLOOR (how far the least of a few runs moves between grades on a shared machine,
-    # bench/timing_stability.py) and at most EDGE_CAP (a noisier measure earns no more).
+    # How far the runs of this grade disagree (the student's and the reference's: a ratio
+    # spreads by both), said and kept; the verdict's band is EDGE, fixed, so that where the
+    # higher verdict starts does not itself move with the load.
     spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
-    band = min(max(spread, EDGE_FLOOR), EDGE_CAP)
+    band = EDGE
 
     def play(factor: float) -> Any:
         return simulate_playback(stamps, [d * factor / stretch for d in durations], rate=rate,
@@ -676,9 +678,8 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         res.score = verdict(edge)
         lines.append(
             f"On the edge: {1 - band:.0%} of the times measured would earn {res.score:g}, and "
-            f"that is within the measurement's own spread ({band:.0%}: its runs disagree by "
-            f"{spread:.0%}; counted as at least {EDGE_FLOOR:.0%} and at most {EDGE_CAP:.0%}), so "
-            "the higher verdict is given.")
+            f"the measurement spreads by {band:.0%} between grades (its runs in this one "
+            f"disagree by {spread:.0%}), so the higher verdict is given.")
     if not worked:
         lines.append(
             "No point: on the timing frames your node published no stage cloud and no "
