@@ -373,9 +373,12 @@ class Pipeline:
             self.evidence = _never_started(timing_ev, rec_tasks, probes)
             self._timed("student", t0)
             return
+        extra = 0.0  # the grader's own time in here: not the node's budget
         if timing_ev is not None:
             # The reference's timing runs take turns with the student's, so the least of each
             # is taken with the machine in the same states; both are measured before the rest.
+            # Those runs (the student's after its first, and the reference's) are the grader's
+            # measurement, as the reference's timing always was: not out of the node's budget.
             subjects = [student]
             t1 = time.monotonic()
             reference = self.run_reference(timing_dir, timing_ev)
@@ -386,6 +389,7 @@ class Pipeline:
                           seconds=min(REPEAT_SECONDS, TIMING_SHARE * limits.submission_seconds))
             if reference is not None:
                 self._timed("reference", t1)
+            extra = time.monotonic() - t1
         probe_ev = None
         if probes:
             self.progress.step("run", f"{self.located.graded_file}: its methods on test points")
@@ -393,9 +397,9 @@ class Pipeline:
             # a probe left into the frames. Capped, so a hanging method leaves the frames time.
             capped = dataclasses.replace(limits, submission_seconds=max(
                 1.0, min(PROBE_SHARE * limits.submission_seconds,
-                         limits.submission_seconds - (time.monotonic() - t0))))
+                         limits.submission_seconds - (time.monotonic() - t0 - extra))))
             probe_ev = run_job(self._job([], probes, capped), progress=self.progress.frame)
-        left = limits.submission_seconds - (time.monotonic() - t0)
+        left = limits.submission_seconds - (time.monotonic() - t0 - extra)
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
         # The same measure as the lag check's (CPU time, the least of the timing runs), so
         # the frames judged do not move with the machine's load.

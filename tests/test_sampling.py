@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 from graderun import REFERENCE, bags, grader, results, scores, small_rubric
 
 from grader.evidence import FrameRun, RecordingRun
@@ -65,6 +66,16 @@ def _sleeping_reference(dest: Path, seconds: str) -> Path:
     return dest
 
 
+def _sleep_is_never_fast(rubric: Path) -> None:
+    """A sleep does not scale with the machine's speed as the reference's work does (a loaded
+    machine made the reference's CPU time 0.23 s against its budgeted 0.15, shrinking a 3 s
+    sleep to 2 s): a budget far above the reference's cost counts every node's cost many times
+    over, so these nodes' lag is 0 whatever the load."""
+    doc = yaml.safe_load(rubric.read_text())
+    doc["timing"]["reference_nominal_seconds"] = 60.0
+    rubric.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
 def _sleepy(dest: Path) -> Path:
     """The reference, sleeping SLEEP_S in every callback: correct, and far too slow."""
     return _sleeping_reference(dest, str(SLEEP_S))
@@ -73,10 +84,12 @@ def _sleepy(dest: Path) -> Path:
 # A whole grade whose node sleeps through its budget (about 45 s): slow, run in CI.
 @pytest.mark.slow
 def test_a_slow_correct_node_is_sampled_and_loses_only_the_lag_point(tmp_path: Path) -> None:
-    # A budget of 60 s: the two timing frames (about 4 s each) and the probes leave about
-    # 45 s, which cannot hold the 16 recorded frames at the node's measured speed, nor the 11
-    # of a stride of 2, but holds the 7 of a stride of 4 with room to spare.
-    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=60)
+    # A budget of 70 s: the first run of the two timing frames (about 4 s each) and the probes
+    # leave about 55 s (the timing runs after the first and the reference's are the grader's
+    # time), which cannot hold the 16 recorded frames at the node's measured speed but holds
+    # the 11 of a stride of 2, or the 7 of a stride of 4, with room for a loaded machine.
+    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=70)
+    _sleep_is_never_fast(rubric)
     names = ["rgbd_bag_0", "rgbd_bag_1", "rgbd_bag_2"]
     bag_dir = bags(tmp_path, names)
     out = tmp_path / "out"
@@ -134,6 +147,7 @@ def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path:
     # Each recording's share of the time holds a worker start and at least one of its frames,
     # never all of them.
     rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=80)
+    _sleep_is_never_fast(rubric)
     names = ["rgbd_bag_0", "rgbd_bag_1", "rgbd_bag_2"]
     out = tmp_path / "out"
     p = grader("run", str(_slower_on_the_recordings(tmp_path / "sub")), "--out", str(out),
@@ -152,7 +166,8 @@ def test_frames_the_budget_cuts_are_named_and_cost_nothing_but_the_lag(tmp_path:
         assert rec["frames_run"] + rec.get("frames_cut_by_budget", []) == fed
         assert cut.get(name, []) == rec.get("frames_cut_by_budget", [])
     got = scores(doc)
-    assert got["lag"] == 0.0
+    lag = next(t for t in doc["tests"] if "lag" in t["tags"])
+    assert got["lag"] == 0.0, lag["output"]
     want = {"box_filter": 1, "voxel_grid": 1, "plane_removal": 3, "cylinder_f1": 5,
             "rgb_to_hsv": 1, "color_labels": 2, "stage_clouds": 0.5, "markers": 0.5}
     assert {k: got[k] for k in want} == pytest.approx(want), json.dumps(
