@@ -67,7 +67,7 @@ variants:
     why: >
       One SVD per voxel in a Python loop: about 5,000 voxels per frame is a few tenths of a
       second, which keeps up with one cloud a second, so the lag point is deserved (measured, not
-      assumed: on raw times, or scaled by the reference's when the machine is slow).
+      assumed: its CPU time scaled by the reference's, measured alike).
     output: {lag: ["its backlog stays flat"]}
   slow_dense_normals:
     why: >

@@ -199,7 +199,9 @@ def timing_view(details: dict[str, Any]) -> dict[str, Any] | None:
     return {"svg": Markup(chart), "period": period, "dropped": dropped,
             "median_ms": float(np.median(durations)) * 1000.0,
             "ref_median_ms": float(np.median(ref)) * 1000.0 if ref else None,
-            "processed": sim.get("processed_fraction"), "backlog_grows": sim.get("backlog_grows"),
+            # The share answered: a cloud skipped to keep up is processed but not shown.
+            "processed": sim.get("answered_fraction", sim.get("processed_fraction")),
+            "backlog_grows": sim.get("backlog_grows"),
             "stretch": details.get("stretch"), "depth": details.get("depth")}
 
 

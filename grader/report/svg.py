@@ -26,8 +26,8 @@ def timing_chart(durations: Sequence[float], period: float, reference: Sequence[
         reference: The reference's seconds on the same frames, drawn as ticks (or None).
         dropped: Indices of frames the simulated queue dropped.
         title: Accessible title.
-        stretch: How much slower than nominal this machine ran the reference; above 1 the
-            period is also drawn stretched (the budget the lag check used here).
+        stretch: How much slower than nominal this machine ran the reference (below 1:
+            faster); the period is also drawn scaled by it (the budget the lag check used).
 
     Returns:
         An ``<svg>`` element.
@@ -69,11 +69,12 @@ def timing_chart(durations: Sequence[float], period: float, reference: Sequence[
     parts.append(f'<line x1="{left}" y1="{_f(y(period))}" x2="{w - 5}" y2="{_f(y(period))}" '
                  f'class="limit"/><text x="{w - 8}" y="{_f(y(period) - 4)}" class="tick" '
                  f'text-anchor="end">period at 0.5x: {period * 1000:.0f} ms</text>')
-    if stretch > 1.0:
+    if abs(stretch - 1.0) > 0.005:
         ys = y(period * stretch)
         parts.append(f'<line x1="{left}" y1="{_f(ys)}" x2="{w - 5}" y2="{_f(ys)}" class="limit '
                      f'stretched"/><text x="{w - 8}" y="{_f(ys - 4)}" class="tick" '
-                     f'text-anchor="end">× {stretch:.2f} on this slower machine: '
+                     f'text-anchor="end">× {stretch:.2f} on this '
+                     f'{"slower" if stretch > 1 else "faster"} machine: '
                      f'{period * stretch * 1000:.0f} ms</text>')
     parts.append(f'<text x="{left + (w - left) / 2}" y="{h - 1}" class="tick" '
                  f'text-anchor="middle">frame</text>')
