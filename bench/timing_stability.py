@@ -159,7 +159,13 @@ def _summary(doc: dict) -> dict[str, Any]:
     for name, rec in sorted((extra.get("recordings") or {}).items()):
         judged[name] = rec.get("frames_run", list(range(int(rec.get("frames", 0)))))
     stretch = float(det.get("stretch") or 1.0)
+    measured = det.get("seconds") or {}  # the current code's per-frame wall, CPU and waits
+    raw = {k: float(np.median(v)) for k, v in measured.items()
+           if k in ("wall", "cpu", "waited") and isinstance(v, list) and v}
+    ref = det.get("reference_durations") or []
     return {"lag": lag["score"] if lag else None, "share": share,
+            "raw": raw, "reference": float(np.median(ref)) if ref else None,
+            "runs": measured.get("runs"), "spread": measured.get("spread"),
             "cost": float(np.median(durs)) if durs else None,
             # What the verdict rests on: the cost after the reference's scaling.
             "scaled": float(np.median(durs)) / stretch if durs else None,
