@@ -49,12 +49,14 @@ variants:
   bug_struct_decode:
     why: >
       struct.unpack per point and field: about 2 s of CPU per full-resolution frame (some 5 s
-      on the clock of a loaded machine), 12.5 to 14 times the reference's: 1.9 to 2.1 s at the
-      reference's budgeted 150 ms, where playback at one cloud a second answers about half of
-      them. The verdict rests on its CPU time over the reference's, measured alike, and within
-      the measurement's spread (at least 5%) of the half threshold the higher verdict is
-      given: half a point on every machine. Everything else is full.
-    scores: {lag: 0.5}
+      on the clock of a loaded machine), 12.7 to 14.3 times the reference's in the grades
+      measured on a shared 2-vCPU machine: 1.9 to 2.15 s at the reference's budgeted 150 ms,
+      astride the half threshold (playback at one cloud a second answers half of them up to
+      2.01 s; within 5% of it the higher verdict is given). No longer the machine's load
+      (wall time, the reference timed at another moment), but the ratio of a pure-Python
+      decoder's CPU time to the NumPy reference's still moves that much: half or zero.
+      Everything else is full.
+    scores: {lag: [0, 0.5]}
     output: {lag: [backlog grows, "x the reference's"]}
   bug_read_points_lists:
     why: >
