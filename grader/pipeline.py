@@ -19,6 +19,7 @@ from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
+from grader.timing_runs import REPEAT_SECONDS, Subject, first_run, repeat_timing
 
 if TYPE_CHECKING:
     from grader.options import GradeOptions
@@ -351,7 +352,7 @@ class Pipeline:
         """
         import dataclasses
 
-        from grader.sampling import plan_sample, task_deadlines
+        from grader.sampling import plan_sample, task_deadlines, timing_speed
         from grader.sandbox.runner import run_job
 
         t0 = time.monotonic()
@@ -363,14 +364,36 @@ class Pipeline:
             # Capped, so a node too slow even for the timing frames leaves time for a sample.
             capped = dataclasses.replace(
                 limits, submission_seconds=TIMING_SHARE * limits.submission_seconds)
-            timing_ev = run_job(self._job(tasks, [], capped), progress=self.progress.frame)
+            student = first_run(
+                lambda n, cap: run_job(self._job(self._timing_tasks(tasks, n), [],
+                                                 _capped(capped, cap)),
+                                       progress=self.progress.frame))
+            timing_ev = student.first
         rec_tasks = self._frame_tasks(None)
         probes = self.probes()
         if timing_ev is not None and not (timing_ev.imported and timing_ev.constructed):
             # Import and construction would fail the same way again (and a hang twice).
+            self.reference_skipped = "no processing to time"
             self.evidence = _never_started(timing_ev, rec_tasks, probes)
             self._timed("student", t0)
             return
+        extra = 0.0  # the grader's own time in here: not the node's budget
+        if timing_ev is not None:
+            # The reference's timing runs take turns with the student's, so the least of each
+            # is taken with the machine in the same states; both are measured before the rest.
+            # Those runs (the student's after its first, and the reference's) are the grader's
+            # measurement, as the reference's timing always was: not out of the node's budget.
+            subjects = [student]
+            t1 = time.monotonic()
+            reference = self.run_reference(timing_dir, timing_ev)
+            if reference is not None:
+                subjects.append(reference)
+            self.progress.step("timing", "the timing frames again: each frame's least cost")
+            repeat_timing(subjects, self.timing_name or "",
+                          seconds=min(REPEAT_SECONDS, TIMING_SHARE * limits.submission_seconds))
+            if reference is not None:
+                self._timed("reference", t1)
+            extra = time.monotonic() - t1
         probe_ev = None
         if probes:
             self.progress.step("run", f"{self.located.graded_file}: its methods on test points")
@@ -378,14 +401,14 @@ class Pipeline:
             # a probe left into the frames. Capped, so a hanging method leaves the frames time.
             capped = dataclasses.replace(limits, submission_seconds=max(
                 1.0, min(PROBE_SHARE * limits.submission_seconds,
-                         limits.submission_seconds - (time.monotonic() - t0))))
+                         limits.submission_seconds - (time.monotonic() - t0 - extra))))
             probe_ev = run_job(self._job([], probes, capped), progress=self.progress.frame)
-        left = limits.submission_seconds - (time.monotonic() - t0)
+        left = limits.submission_seconds - (time.monotonic() - t0 - extra)
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
-        per_frame = None
-        if timing_rec is not None and timing_rec.frames:
-            per_frame = float(np.median([f.seconds for f in timing_rec.frames]))
-        elif timing_rec is not None and timing_rec.cut:
+        # The same measure as the lag check's (CPU time, the least of the timing runs), so
+        # the frames judged do not move with the machine's load.
+        per_frame = timing_speed(timing_rec)
+        if per_frame is None and timing_rec is not None and timing_rec.cut:
             # Not one timing frame finished within the timing run's cap: at least that long.
             per_frame = TIMING_SHARE * limits.submission_seconds
         if per_frame is not None:
@@ -434,41 +457,42 @@ class Pipeline:
                 out[name] = {c.color for c in first.truth.cylinders}
         return out
 
-    def reference_needed(self) -> bool:
-        """Whether the lag check needs the reference's times to judge this node.
+    @staticmethod
+    def _timing_tasks(tasks: list, n: int | None) -> list:
+        """The timing tasks, fed their first ``n`` frames only (None: as they are)."""
+        import dataclasses
 
-        The reference only ever scales the node's times down (a slow machine), which can only
-        raise the lag score: a node with the full point on its raw times keeps it however fast
-        the reference is, and one that timed nothing (it crashed, or did no work) gets nothing
-        however slow the machine is; the reference is timed for neither (seconds a grade).
+        return tasks if n is None else [dataclasses.replace(t, max_frames=n) for t in tasks]
+
+    def run_reference(self, timing_dir: Path | None, timing_ev: RunEvidence) -> Subject | None:
+        """Time the reference once on the timing frames, when the lag check needs it.
+
+        The lag check judges the node's cost against the reference's, measured alike on the
+        same frames. It is not timed for a node that timed no frame or did no work (nothing
+        earns the point then), nor without a lag check or a reference.
+
+        Returns:
+            The reference's first timing run, or None when it was not timed (and why is in
+            ``reference_skipped`` or the notes).
         """
-        spec = next((c for c in self.rubric.checks(self.opts.public_only) if c.id == "lag"), None)
-        if spec is None:
-            self.reference_skipped = "the rubric has no lag check"
-            return False
-        fn = REGISTRY.get("lag")
-        if fn is None or self.evidence is None:
-            return True
-        raw = fn(self._context(None), dict(spec.params))
-        if not raw.details.get("durations") or not raw.details.get("did_work"):
-            # Nothing timed, or nothing done: no scale earns a point.
-            self.reference_skipped = "no processing to time"
-            return False
-        if raw.score < spec.points:
-            return True
-        self.reference_skipped = "full point on raw times"
-        return False
+        import dataclasses
 
-    def run_reference(self, timing_dir: Path | None) -> None:
+        from grader.checks.preprocessing import did_work
         from grader.sandbox.runner import SandboxJob, run_job
 
+        if not any(c.id == "lag" for c in self.rubric.checks(self.opts.public_only)):
+            self.reference_skipped = "the rubric has no lag check"
+            return None
+        rec = timing_ev.recordings.get(self.timing_name or "")
+        if rec is None or not rec.frames or not did_work(rec):
+            self.reference_skipped = "no processing to time"
+            return None
         if timing_dir is None or not self.opts.use_reference:
-            return
+            return None
         ref = _reference_file()
         if not ref.is_file():
             self.notes.append(NO_REFERENCE)
-            return
-        t0 = time.monotonic()
+            return None
         ws = self.tmp / "reference"
         ws.mkdir(mode=0o700)  # never readable by a student's (nobody) process
         shutil.copy2(ref, ws / "cylinder_node.py")
@@ -490,17 +514,42 @@ class Pipeline:
             ros_distro=self.ros_distro,
         )
         self.progress.step("reference", "timing the reference on the same frames")
-        self.reference_evidence = run_job(job)
-        self._timed("reference", t0)
+        tasks = job.frame_tasks
+        subject = first_run(lambda n, cap: run_job(dataclasses.replace(
+            job, frame_tasks=self._timing_tasks(tasks, n), limits=_capped(job.limits, cap))))
+        self.reference_evidence = subject.first
+        return subject
+
+    def skipped_frames(self) -> dict[str, list[int]]:
+        """Per recording, the frames the node skipped to keep up (``FrameRun.skipped``).
+
+        This is where skipping is decided to be a throughput matter: the lag check alone
+        charges it (playback counts a skipped cloud as not answered), and the other checks do
+        not judge these frames. A skip is a frame whose callback returned normally with
+        nothing published that the node answered when fed again after a pause; a frame it
+        answers with nothing however it comes, or one that raised, stays judged and charged.
+        A node that never publishes has no skipped frame (it is not asked twice).
+        """
+        if self.evidence is None:
+            return {}
+        out = {}
+        for name in self.recordings:
+            run = self.evidence.recordings.get(name)
+            picked = [f.index for f in run.frames if f.skipped] if run is not None else []
+            if picked:
+                out[name] = picked
+        return out
 
     def graded_truths(self) -> dict[str, RecordingTruth]:
-        """The recordings' truth as judged: only the frames run when the node was sampled."""
+        """The recordings' truth as judged: the frames run (all, or the sample when the node
+        was sampled) less those the budget cut and those the node skipped to keep up."""
         import dataclasses
 
         out = {}
+        skipped = self.skipped_frames()
         for name, rec in self.recordings.items():
             picks = self.sampling.frames.get(name) if self.sampling else None
-            cut = set(self.budget_cut.get(name, ()))
+            cut = set(self.budget_cut.get(name, ())) | set(skipped.get(name, ()))
             rt = rec.truth
             if picks is not None or cut:
                 # A truth frame's index is its position in the recording, as the sample's are.
@@ -620,9 +669,8 @@ class Pipeline:
         self.load_recordings()
         timing_dir = self.timing_frames()
         self.run_student(timing_dir)
-        if self.reference_needed():
-            self.run_reference(timing_dir)
-        elif timing_dir is not None and self.opts.use_reference and not _reference_file().is_file():
+        if (timing_dir is not None and self.opts.use_reference and NO_REFERENCE not in self.notes
+                and not _reference_file().is_file()):
             # Said whether or not it was needed: the edition has no reference to scale by.
             self.notes.append(NO_REFERENCE)
         checks = self.run_checks()
@@ -646,6 +694,14 @@ class Pipeline:
                 lines.append(f"The run was stopped: {run.stopped.short()}")
         if self.sampling is not None and (self.sampling.sampled or self.sampling.cut):
             lines.append(self.sampling.reason())
+        skipped = self.skipped_frames()
+        if skipped:
+            where = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in skipped.items())
+            lines.append(
+                f"Your node skipped {sum(len(v) for v in skipped.values())} frames to keep up "
+                f"({where}): the callback returned publishing nothing, and answered the same "
+                "cloud fed again after a pause. Skipping is charged once, by the lag check; "
+                "planes, cylinders, labels and ROS output are judged on the frames it answered.")
         for res in checks:
             lines.append(f"{res.name}: {res.score:g}/{res.max_score:g}")
         for d in deductions:
@@ -711,6 +767,12 @@ class Pipeline:
             out["frames_run"] = [k for k in fed if k not in set(cut or ())]
         if cut:
             out["frames_cut_by_budget"] = list(cut)
+        skipped = self.skipped_frames().get(name)
+        if skipped:
+            # Not judged: a throughput matter, charged by the lag check only.
+            out["frames_skipped"] = list(skipped)
+            base = out.get("frames_run", [f.index for f in frames])
+            out["frames_run"] = [k for k in base if k not in set(skipped)]
         return out
 
     def engine_meta(self) -> dict[str, Any]:
@@ -747,6 +809,16 @@ NO_REFERENCE = "No reference solution here: timing uses the plain 0.5x budget."
 
 def _reference_file() -> Path:
     return reference_dir() / "cylinder_node.py"
+
+
+def _capped(limits: Any, seconds: float | None) -> Any:
+    """``limits`` with the job's time at most ``seconds`` (None: as it is)."""
+    import dataclasses
+
+    if seconds is None:
+        return limits
+    return dataclasses.replace(limits, submission_seconds=min(limits.submission_seconds,
+                                                              seconds))
 
 
 def _points(frames_dir: Path | None) -> int:

@@ -48,20 +48,28 @@ variants:
     output: {markers: ["0.7071"]}
   bug_struct_decode:
     why: >
-      struct.unpack per point and field: seconds per full-resolution frame, against one cloud a
-      second at 0.5x. Lag is half or zero depending on the machine (the reference-calibrated
-      simulation decides); everything else is full.
+      struct.unpack per point and field: about 2 s of CPU per full-resolution frame (some 5 s
+      on the clock of a loaded machine), 12.7 to 14.3 times the reference's in the grades
+      measured on a shared 2-vCPU machine: 1.9 to 2.15 s at the reference's budgeted 150 ms,
+      astride the half threshold (playback at one cloud a second answers half of them up to
+      2.01 s; within 5% of it the higher verdict is given). No longer the machine's load
+      (wall time, the reference timed at another moment), but the ratio of a pure-Python
+      decoder's CPU time to the NumPy reference's still moves that much: half or zero.
+      Everything else is full.
     scores: {lag: [0, 0.5]}
-    output: {lag: [backlog grows]}
+    output: {lag: [backlog grows, "x the reference's"]}
   bug_read_points_lists:
-    why: As bug_struct_decode, decoding through read_points into a list of lists.
-    scores: {lag: [0, 0.5]}
+    why: >
+      As bug_struct_decode, decoding through read_points into a list of lists: about 20 times
+      the reference's CPU time, 3 s at its budget, a third of the clouds answered: no lag point
+      on any machine.
+    scores: {lag: 0}
     output: {lag: [backlog grows]}
   bug_python_normals:
     why: >
       One SVD per voxel in a Python loop: about 5,000 voxels per frame is a few tenths of a
       second, which keeps up with one cloud a second, so the lag point is deserved (measured, not
-      assumed: on raw times, or scaled by the reference's when the machine is slow).
+      assumed: its CPU time scaled by the reference's, measured alike).
     output: {lag: ["its backlog stays flat"]}
   slow_dense_normals:
     why: >
@@ -78,15 +86,30 @@ variants:
       every frame is processed and nothing is lost.
     frames_ok: 6 of 6
     output: {stage_clouds: ["/pipeline/stage0_box: 6 of 6 clouds well-formed"]}
+  bug_throttle_every_other:
+    slow: false
+    why: >
+      Answers a cloud only 1.5 s after the last one it answered: at 0.5x it answers every
+      other cloud and returns at once on the rest, as RViz would show (markers updated every
+      other cloud). Fed again after a pause it answers those too, so they are skips to keep
+      up: the lag point alone charges them (half of the clouds answered: half a point), and
+      planes, cylinders and labels are judged on the frames it answered, in full.
+    scores: {lag: 0.5}
+    frames_ok: 6 of 6
+    output:
+      lag: ["skipped 1 of 2 timing clouds", "answers 51% of the clouds"]
+      run: ["skipped 2 frames to keep up (rgbd_bag_2 1, 3)", "judged on the frames it answered"]
   bug_early_return:
     why: >
       Publishes nothing when under 300 points survive plane removal: all 4 rgbd_bag_0 frames
       (about 220 left), none of rgbd_bag_2 (about 700). Plane removal passes 4 of 8 frames (1.5);
       detection finds 12 of 16 cylinders with full precision: F1 0.857, 5 x 0.857 / 0.9 = 4.76.
-      Nothing else is charged.
+      Nothing else is charged. Silent whenever those clouds come, they are not skips to keep
+      up: they stay judged.
     bags: [rgbd_bag_0, rgbd_bag_2]
     scores: {plane_removal: 1.5, cylinder_f1: [4.75, 4.77]}
     output: {plane_removal: ["rgbd_bag_0 frame 0: no point cloud was published"]}
+    not_output: {run: ["to keep up"], lag: [skipped]}
   bug_crash_on_detection:
     slow: false
     why: >

@@ -29,9 +29,10 @@ from grader.checks.common import (
     take_rows,
 )
 from grader.checks.timing import ros_time, simulate_playback
-from grader.evidence import ProbeSpec
+from grader.evidence import ProbeSpec, RecordingRun
 from grader.recordings.derivedcache import FrameStore, store_key
 from grader.recordings.pointindex import PointMatch
+from grader.timing_runs import spread as timing_spread
 
 BOX_METHODS = [
     "box_filter",
@@ -516,9 +517,45 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 # -- lag at 0.5x -----------------------------------------------------------------------------
 
 
+# The lag measurement's own spread: how far a node's least-of-runs cost over the reference's
+# moves between grades of it on a loaded, a quota'd and an idle machine (bench/timing_stability.py).
+# A verdict that costs this much less would raise is given the higher one ("on the edge").
+EDGE = 0.05
+
+
+def did_work(rec: RecordingRun) -> bool:
+    """Whether the node did the work on these frames: speed only counts for a node that does.
+
+    One that publishes nothing derived from the cloud (the bare skeleton) is fast because it
+    does nothing: no stage cloud with points and no cylinder marker added.
+
+    Args:
+        rec: The timing frames as run.
+
+    Returns:
+        Whether any frame published a non-empty cloud or added a cylinder marker.
+    """
+    return any(
+        any(c.cloud is not None and c.width * c.height > 0 for c in f.clouds)
+        or any(m.type == 3 and m.action == 0 for m in f.markers)
+        for f in rec.frames
+    )
+
+
 @register("lag")
 def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
-    """No significant lag: simulated keep-last playback at the rubric's rate."""
+    """No significant lag: simulated keep-last playback at the rubric's rate.
+
+    A frame's cost is the CPU time the worker used in its callback (every thread, never more
+    than the callback took on the clock) plus what it waited by its own doing (a sleep, I/O),
+    not the wait for a CPU; the least of the timing runs. The reference's,
+    measured the same way on the same frames in turns with the node's, calibrates the
+    machine: the node's costs are scaled by the reference's budgeted median over its measured
+    one (slower machines stretch the budget, faster ones shrink it), so the verdict rests on
+    the node's cost relative to the reference's, which the machine's load and speed barely
+    move. A cloud the node skipped to keep up counts as processed but not answered. When the
+    verdict is within the measurement's own spread of a threshold, the higher one is given.
+    """
     full = float(params.get("full_fraction", 0.9))
     half = float(params.get("half_fraction", 0.5))
     timing = dict(ctx.timing_params or {})
@@ -537,81 +574,112 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         if "PointCloud2" in str(sub.get("type", "")) and sub.get("depth"):
             depth = int(sub["depth"])
             break
-    durations = [f.seconds for f in rec.frames]
+    durations = [f.cost for f in rec.frames]
+    skipped = [f.skipped for f in rec.frames]
     stamps = list(ctx.timing_stamps[: len(durations)]) or [
         int(i * 5e8) for i in range(len(durations))
     ]
+    ref = ctx.reference_timing if ctx.reference_timing and ctx.reference_timing.frames else None
     stretch, ref_median = 1.0, None
-    if ctx.reference_timing is not None and ctx.reference_timing.frames:
-        ref_median = float(np.median([f.seconds for f in ctx.reference_timing.frames]))
-        stretch = max(1.0, ref_median / nominal)
-    scaled = [d / stretch for d in durations]
-    sim = simulate_playback(stamps, scaled, rate=rate, depth=depth, seconds=sim_seconds)
+    if ref is not None:
+        ref_median = float(np.median([f.cost for f in ref.frames]))
+        stretch = ref_median / nominal if ref_median > 0 else 1.0
+    # How far the runs of this grade disagree (the student's and the reference's: a ratio
+    # spreads by both), said and kept; the verdict's band is EDGE, fixed, so that where the
+    # higher verdict starts does not itself move with the load.
+    spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
+    band = EDGE
+
+    def play(factor: float) -> Any:
+        return simulate_playback(stamps, [d * factor / stretch for d in durations], rate=rate,
+                                 depth=depth, seconds=sim_seconds, skipped=skipped)
+
+    sim = play(1.0)
     res.details = {
         "durations": durations,
-        "reference_durations": [f.seconds for f in ctx.reference_timing.frames]
-        if ctx.reference_timing
-        else None,
+        "reference_durations": [f.cost for f in ref.frames] if ref is not None else None,
         "stamps": stamps,
         "rate": rate,
         "period": sim.period,
         "depth": depth,
         "stretch": stretch,
+        "measure": "cpu",
+        "skipped_frames": [f.index for f in rec.frames if f.skipped],
         "simulation": sim.to_dict(),
+        # Measured times, apart from what a regrade repeats exactly.
+        "seconds": {"wall": [f.seconds for f in rec.frames],
+                    "cpu": [f.cpu_seconds for f in rec.frames],
+                    "waited": [f.waited for f in rec.frames],
+                    "runs": rec.runs, "reference_runs": ref.runs if ref is not None else 0,
+                    "spread": round(spread, 4), "band": round(band, 4)},
     }
-    if ctx.reference_timing is not None and ctx.reference_timing.frames:
-        ref_sim = simulate_playback(
-            stamps,
-            [f.seconds / stretch for f in ctx.reference_timing.frames],
-            rate=rate,
-            depth=depth,
-            seconds=sim_seconds,
-        )
-        res.details["reference_simulation"] = ref_sim.to_dict()
-    # Speed only counts for a node that does the work: one that publishes nothing derived from
-    # the cloud (the bare skeleton) is fast because it does nothing.
-    worked = any(
-        any(c.cloud is not None and c.width * c.height > 0 for c in f.clouds)
-        or any(m.type == 3 and m.action == 0 for m in f.markers)
-        for f in rec.frames
-    )
+    if ref is not None:
+        res.details["reference_simulation"] = simulate_playback(
+            stamps, [f.cost / stretch for f in ref.frames], rate=rate, depth=depth,
+            seconds=sim_seconds).to_dict()
+    worked = did_work(rec)
     res.details["did_work"] = worked
-    if not worked:
-        pass
-    elif sim.processed_fraction >= full and not sim.backlog_grows:
-        res.score = 1.0
-    elif sim.processed_fraction >= half:
-        res.score = 0.5
+
+    def verdict(p: Any) -> float:
+        if not worked:
+            return 0.0
+        if p.answered_fraction >= full and not p.backlog_grows:
+            return 1.0
+        return 0.5 if p.answered_fraction >= half else 0.0
+
+    res.score = verdict(sim)
+    edge = play(1.0 - band) if res.score < 1.0 and worked else None
+    on_edge = edge is not None and verdict(edge) > res.score
+    res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
+    runs = f"the least of {rec.runs} runs of each" if rec.runs > 1 else "one run of each"
     lines = [
-        f"Your callback took a median {med * 1000:.0f} ms per full-resolution frame "
-        f"(max {max(durations) * 1000:.0f} ms) on {len(durations)} frames.",
-        f"At --rate {rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
-        f"{depth}, replaying for {sim_seconds:.0f} s your node processes "
-        f"{sim.processed_fraction:.0%} of the clouds"
-        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."),
+        f"Measured: the CPU time your callback used (all threads, never more than it took on "
+        f"the clock) and any time it waited by itself, not for a CPU; {runs} of the "
+        f"{len(durations)} full-resolution timing frames: a median {med * 1000:.0f} ms "
+        f"(max {max(durations) * 1000:.0f} ms).",
     ]
     if ref_median is not None:
+        ref_runs = f"the least of {ref.runs} runs" if ref.runs > 1 else "one run"
         lines.append(
-            f"The reference took a median {ref_median * 1000:.0f} ms on the same frames "
-            f"in this run"
-            + (
-                f"; the machine is slow, so times were scaled by 1/{stretch:.2f}."
-                if stretch > 1
-                else "."
-            )
-        )
-    elif timing.get("reference_skipped") == "full point on raw times":
-        lines.append(
-            "The reference was not timed: your raw times earn the full point, and scaling "
-            "them for a slow machine could only shorten them."
-        )
+            f"The reference, measured the same way ({ref_runs}), took a median "
+            f"{ref_median * 1000:.0f} ms on this machine against its budget of "
+            f"{nominal * 1000:.0f} ms, so your times were scaled by {1 / stretch:.2f}: your "
+            f"median is {med / ref_median:.1f}x the reference's, {med / stretch * 1000:.0f} ms "
+            "at its budget.")
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")
+    lines.append(
+        f"At --rate {rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
+        f"{depth}, replaying for {sim_seconds:.0f} s your node answers "
+        f"{sim.answered_fraction:.0%} of the clouds"
+        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."))
+    if any(skipped):
+        which = ", ".join(str(f.index) for f in rec.frames if f.skipped)
+        lines.append(
+            f"It skipped {sum(skipped)} of {len(skipped)} timing clouds (frames {which}): the "
+            "callback returned publishing nothing, and answered the same cloud fed again after "
+            "a pause. Playback counts a skipped cloud as not answered; this is the only check "
+            "it costs (planes, cylinders and labels are judged on the frames answered).")
+    waits = [f.waited for f in rec.frames]
+    if float(np.median(waits)) > max(0.05, 0.25 * med):
+        lines.append(
+            f"Of that, a median {float(np.median(waits)) * 1000:.0f} ms a frame your callback "
+            "waited off the CPU by its own doing (sleep, I/O or a lock), not for a CPU: it is "
+            "charged, as under ROS it delays the next cloud just as work does.")
+        res.review.append({"item": "lag", "why": "the callback waits a median "
+                           f"{float(np.median(waits)) * 1000:.0f} ms a frame off the CPU (sleep, "
+                           "I/O or a lock), charged as its own time"})
     ros_lines, res.details["ros"] = ros_time(
         durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")))
     lines += ros_lines
-    lines.append(f"Full point at ≥ {full:.0%} processed with a flat backlog, half at ≥ {half:.0%}.")
+    lines.append(f"Full point at ≥ {full:.0%} answered with a flat backlog, half at ≥ {half:.0%}.")
+    if on_edge:
+        res.score = verdict(edge)
+        lines.append(
+            f"On the edge: {1 - band:.0%} of the times measured would earn {res.score:g}, and "
+            f"the measurement spreads by {band:.0%} between grades (its runs in this one "
+            f"disagree by {spread:.0%}), so the higher verdict is given.")
     if not worked:
         lines.append(
             "No point: on the timing frames your node published no stage cloud and no "

@@ -1,0 +1,111 @@
+"""The timing frames run more than once, each run a fresh worker, keeping each frame's least cost."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from grader.evidence import RecordingRun, RunEvidence
+
+MAX_RUNS = 3  # timing runs of a node: the first and up to two more
+# Seconds the runs after the first may take, for the student and for the reference each: a
+# good node's three runs take a few seconds each, so its grade grows by well under 30 s; a
+# slow node's second run is cut to the frames that fit.
+REPEAT_SECONDS = 12.0
+
+
+RunOnce = Callable[[int | None, float | None], RunEvidence]
+
+
+@dataclass
+class Subject:
+    """A node whose timing frames are run again: its first run and how to run it once more.
+
+    ``run_once(n, cap)`` runs the timing job once on its first ``n`` frames (None: all)
+    within ``cap`` seconds on the clock (None: the job's own limit); ``took`` is what the
+    first run took on the clock.
+    """
+
+    first: RunEvidence
+    run_once: RunOnce
+    took: float
+
+
+def first_run(run_once: RunOnce) -> Subject:
+    """Run the timing job once and keep what it took."""
+    t0 = time.monotonic()
+    ev = run_once(None, None)
+    return Subject(ev, run_once, time.monotonic() - t0)
+
+
+def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT_SECONDS,
+                  runs: int = MAX_RUNS) -> None:
+    """Run each subject's timing frames up to ``runs`` times, taking turns, and keep each
+    frame's least charged cost.
+
+    The subjects (the student's node, then the reference) take turns run by run, so both see
+    the machine in the same states and the least of each is taken in like conditions. Every
+    run is a fresh worker with a fresh node fed the same frames at the same simulated times,
+    so a node that keeps state (a throttle, a frame counter) behaves as in its first run, and
+    nothing a later run does reaches what is graded: the evidence stays the first run's, with
+    each frame's charged seconds of every run (``FrameRun.costs``) where that frame ended the
+    same way (no error, and published or not as in the first run).
+
+    Args:
+        subjects: The nodes, each with its first run done.
+        name: The timing recording's name in the evidence.
+        seconds: What the runs after the first may take on the clock, for each subject: a
+            slow node's later runs are cut to the frames that fit.
+        runs: Most runs of each subject in all.
+    """
+    state = []
+    for sub in subjects:
+        rec = sub.first.recordings.get(name)
+        if rec is None or not rec.frames:
+            continue
+        for f in rec.frames:
+            f.costs = [f.charged] if f.ok else []
+        frame_wall = float(np.median([f.seconds for f in rec.frames]))
+        start = max(0.0, sub.took - sum(f.seconds for f in rec.frames))  # worker start, end
+        state.append({"sub": sub, "rec": rec, "wall": frame_wall, "start": start, "spent": 0.0})
+    for _ in range(runs - 1):
+        for st in state:
+            rec, frame_wall = st["rec"], st["wall"]
+            room = seconds - st["spent"] - st["start"]
+            n = min(len(rec.frames), int(room // frame_wall) if frame_wall > 0 else len(rec.frames))
+            if n < 1:
+                continue
+            t1 = time.monotonic()
+            again = st["sub"].run_once(None if n >= len(rec.frames) else n,
+                                       max(1.0, seconds - st["spent"]))
+            st["spent"] += time.monotonic() - t1
+            rec.runs += 1
+            _add_costs(rec, again.recordings.get(name))
+
+
+def _add_costs(rec: RecordingRun, again: RecordingRun | None) -> None:
+    """Each frame's charged seconds in ``again``, where it ended as in ``rec``."""
+    if again is None:
+        return
+    by_index = {f.index: f for f in again.frames}
+    for f in rec.frames:
+        g = by_index.get(f.index)
+        if f.ok and g is not None and g.ok and g.answered == f.answered:
+            f.costs.append(g.charged)
+
+
+def spread(rec: RecordingRun | None) -> float:
+    """The measurement's own relative spread: over the frames timed more than once, the median
+    of how far the second least of their charged seconds is above the least (the least is
+    what is kept, and this is how sure of it the runs are); 0 when no frame was timed twice."""
+    if rec is None:
+        return 0.0
+    out = []
+    for f in rec.frames:
+        c = sorted(f.costs)
+        if len(c) > 1 and c[0] > 0:
+            out.append((c[1] - c[0]) / c[0])
+    return float(np.median(out)) if out else 0.0
