@@ -97,11 +97,63 @@ def test_plan_binds_no_checkout_and_no_grader_data(tmp_path, monkeypatch):
         assert not any(s == str(REPO / secret) or s.startswith(f"{REPO / secret}/") for s in seen)
     assert str(REPO) not in seen and str(PKG) not in seen and str(PKG / "checks") not in seen
     assert str(PKG / "sandbox") in seen
-    for entry in sys.path:  # any grader folder in a bound site-packages is covered
+    for entry in sys.path:  # a grader folder in a bound site-packages (editable leftovers)
         other = Path(entry) / "grader"
         if entry and other.is_dir() and other.resolve() != PKG:
-            assert str(other.resolve()) in plan.tmpfs
+            assert not _shows(plan, other.resolve()), other
     assert plan.files["/etc/passwd"].count("\n") == 2
+
+
+def _shows(plan: rootfs.Plan, path: Path) -> list[str]:
+    """The binds that make ``path`` (or something inside it) visible."""
+    p = str(path)
+    return [d for d in plan.binds if p == d or p.startswith(d + "/") or d.startswith(p + "/")]
+
+
+def _installed(tmp_path: Path) -> Path:
+    """A site-packages as ``pip install`` of the wheel leaves it, under ``tmp/lib``."""
+    site = tmp_path / "lib" / "python3.10" / "site-packages"
+    pkg = site / "grader"
+    for rel in ("__init__.py", "errors.py", "evidence.py", "sandbox/worker.py", "checks/x.py",
+                "_data/fixtures/recordings/r.truth.json", "_data/reference/cylinder_node.py",
+                "pipeline.py"):
+        (pkg / rel).parent.mkdir(parents=True, exist_ok=True)
+        (pkg / rel).write_text("x")
+    for rel in ("numpy/random/__init__.py", "numpy.libs/libx.so", "scipy/__init__.py",
+                "cylinder_grader-0.1.0.dist-info/RECORD", "numpy-2.0.dist-info/RECORD",
+                "distutils-precedence.pth", "six.py"):
+        (site / rel).parent.mkdir(parents=True, exist_ok=True)
+        (site / rel).write_text("x")
+    (site / "alias").symlink_to("numpy")
+    (tmp_path / "lib" / "libpython3.10.so").write_text("x")
+    return site
+
+
+def test_installed_grader_shows_its_site_packages_without_the_grader(tmp_path, monkeypatch):
+    """Installed from the wheel, the grader lives in the same site-packages as numpy: numpy's
+    lazily imported parts must be in the view, the grader's data, checks and RECORD not."""
+    site = _installed(tmp_path)
+    pkg = site / "grader"
+    monkeypatch.setattr(grader, "__file__", str(pkg / "__init__.py"))
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if not p.startswith(str(REPO))]
+                        + [str(site)])
+    (tmp_path / "ws").mkdir()
+    # The whole lib/ asked for as well (as /usr/local/lib holds a system pip's dist-packages).
+    plan = rootfs.make_plan(workspace=tmp_path / "ws", writable=[],
+                            readable=[tmp_path / "lib"], tmp_mb=64)
+    for seen in ("numpy", "numpy.libs", "scipy", "numpy-2.0.dist-info", "six.py",
+                 "distutils-precedence.pth"):
+        assert str(site / seen) in plan.binds, seen
+    assert plan.links[str(site / "alias")] == "numpy"
+    assert str(tmp_path / "lib" / "libpython3.10.so") in plan.binds
+    for piece in ("__init__.py", "errors.py", "evidence.py", "sandbox"):
+        assert str(pkg / piece) in plan.binds, piece
+    for hidden in ("checks", "_data", "pipeline.py"):
+        assert not _shows(plan, pkg / hidden), hidden
+    assert not _shows(plan, site / "cylinder_grader-0.1.0.dist-info")
+    # Nothing bound whole that holds the package: no over-mount to lift, nothing beneath one.
+    assert not [d for d in plan.binds if str(pkg).startswith(d + "/")]
+    assert set(plan.tmpfs) == {"/tmp", "/dev/shm"}
 
 
 def test_blocklist_adds_link_targets_and_spares_what_is_needed(tmp_path):

@@ -12,7 +12,7 @@ from grader.sandbox.rootfs import GRADER_PIECES
 
 MAX_SCANNED = 20000  # entries looked at for symbolic links under the given folders
 MAX_DEPTH = 4
-AUTOGRADER = Path("/autograder")
+AUTOGRADER = Path("/autograder")  # Gradescope's; AUTOGRADER_ROOT names another (tests)
 
 
 def widen(forbidden: list[Path], keep: list[Path]) -> list[Path]:
@@ -85,7 +85,8 @@ def _install_folders() -> list[Path]:
     from grader.resources import cache_dir
 
     pkg = Path(grader.__file__).resolve().parent
-    roots = [AUTOGRADER] if AUTOGRADER.is_dir() else []
+    named = Path(os.environ.get("AUTOGRADER_ROOT") or AUTOGRADER)
+    roots = [p for p in sorted({AUTOGRADER, named}) if p.is_dir()]
     if (pkg.parent / "pyproject.toml").exists():
         roots.append(pkg.parent)
     roots.append(pkg)

@@ -79,6 +79,38 @@ class Plan:
             cur = nxt
         return os.path.realpath(path)
 
+    def hide(self, hidden: set[str]) -> None:
+        """Leave ``hidden`` (real paths) out of every bind that would show it: such a bind is
+        replaced by binds of its entries, split further on the way to each hidden path, so the
+        root holds nothing under a hidden path that an unmount could uncover.
+
+        Args:
+            hidden: Real paths to keep out of the view (a bind made of one of them on purpose,
+                such as ``grader/sandbox`` inside the hidden ``grader``, stays).
+        """
+        for dest, (src, writable) in list(self.binds.items()):
+            if dest != src or not os.path.isdir(src):
+                continue
+            if src in hidden:
+                del self.binds[dest]
+            elif any(h.startswith(src.rstrip("/") + "/") for h in hidden):
+                del self.binds[dest]
+                self._split(src, writable, hidden)
+
+    def _split(self, folder: str, writable: bool, hidden: set[str]) -> None:
+        for name in sorted(os.listdir(folder)):
+            entry = os.path.join(folder, name)
+            if entry in hidden:
+                continue
+            if os.path.islink(entry):
+                # As a whole bind showed it: a link, resolved inside the new root.
+                self.links.setdefault(entry, os.readlink(entry))
+            elif os.path.isdir(entry) and any(h.startswith(entry + "/") for h in hidden):
+                self._split(entry, writable, hidden)
+            elif os.path.isdir(entry) or os.path.isfile(entry):
+                old = self.binds.get(entry)
+                self.binds[entry] = (entry, writable or bool(old and old[1]))
+
     def drop_nested(self) -> None:
         """Drop binds that another bind already shows (an import root inside the writable
         workspace stays writable; the stdlib's lib-dynload comes with the stdlib)."""
@@ -133,20 +165,19 @@ def make_plan(*, workspace: Path, writable: list[Path], readable: list[Path],
     plan.files["/etc/group"] = GROUP
     plan.bind(sys.executable)
     plan.bind(Path(os.__file__).parent)
+    # Development: the folder holding the grader's package is a checkout (fixtures, reference,
+    # tests) and is not bound at all. Installed: it is a site-packages, bound without grader.
+    home = os.path.dirname(pkg)
+    checkout = home if os.path.isfile(os.path.join(home, "pyproject.toml")) else None
     for entry in sys.path:
-        # The folder holding the grader's own package is a checkout (fixtures, reference,
-        # tests) in development: only the grader's pieces are bound, below.
-        if entry and os.path.exists(entry) and os.path.realpath(entry) != os.path.dirname(pkg):
+        if entry and os.path.exists(entry) and os.path.realpath(entry) != checkout:
             plan.bind(entry)
+    if checkout is None:
+        plan.bind(home)
     for piece in GRADER_PIECES:
         if os.path.exists(os.path.join(pkg, piece)):
             plan.bind(os.path.join(pkg, piece))
-    # A folder named grader inside a bound site-packages (an installed grader, or the data an
-    # editable install leaves there) shows only the pieces above: it is covered by a tmpfs.
-    for dest in list(plan.binds):
-        other = os.path.join(dest, "grader")
-        if other == pkg or os.path.isdir(other) and dest != os.path.dirname(pkg):
-            plan.tmpfs[other] = "mode=755,size=64k"
+    hidden = grader_hidden(pkg)
     for dev in DEVICES:
         if os.path.exists(f"/dev/{dev}"):
             plan.bind(f"/dev/{dev}", dest=f"/dev/{dev}")
@@ -158,8 +189,34 @@ def make_plan(*, workspace: Path, writable: list[Path], readable: list[Path],
         plan.bind(p, writable=True)
     for p in readable:
         plan.bind(p)
+    plan.hide(hidden)
     plan.drop_nested()
     return plan
+
+
+def grader_hidden(pkg: str) -> set[str]:
+    """What of the grader the worker must not see, as real paths: its package folder (the
+    pieces the worker imports are bound on their own), any other ``grader`` folder on
+    ``sys.path`` (the data an editable install leaves in site-packages) and the grader's
+    ``dist-info`` (its RECORD names every bundled recording, hidden ones too).
+
+    Args:
+        pkg: The real path of the grader's package folder.
+
+    Returns:
+        The paths.
+    """
+    hidden = {pkg}
+    for entry in {os.path.dirname(pkg), *(e for e in sys.path if e)}:
+        if not os.path.isdir(entry):
+            continue
+        real = os.path.realpath(entry)
+        if os.path.isdir(os.path.join(real, "grader")):
+            hidden.add(os.path.join(real, "grader"))
+        for name in os.listdir(real):
+            if name.startswith("cylinder_grader-") and name.endswith(".dist-info"):
+                hidden.add(os.path.join(real, name))
+    return hidden
 
 
 def _libc() -> ctypes.CDLL:
