@@ -35,21 +35,29 @@ SETUP_SH = """#!/usr/bin/env bash
 # Gradescope image setup (Ubuntu 22.04): Python 3.10 in a venv with the grader and its
 # dependencies from PyPI, then the 1280x720 recordings (and the timing recording) rendered,
 # decoded and labelled into the image's cache.
+# AUTOGRADER_ROOT (default /autograder) and GRADER_SETUP_PYTHON (an interpreter to make the
+# venv from instead of Ubuntu's python3.10, e.g. another image's) override the defaults; the
+# grader's tests install a temporary root this way, exactly as here.
 set -euo pipefail
-SRC=/autograder/source
-export DEBIAN_FRONTEND=noninteractive
-apt-get update
-apt-get install -y --no-install-recommends python3.10 python3.10-venv python3-pip ca-certificates
-python3.10 -m venv /autograder/venv
-/autograder/venv/bin/python -m pip install --upgrade pip
-/autograder/venv/bin/python -m pip install "$SRC"/{wheel}
+ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
+SRC="$ROOT/source"
+PY="${{GRADER_SETUP_PYTHON:-}}"
+if [ -z "$PY" ]; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update
+  apt-get install -y --no-install-recommends python3.10 python3.10-venv python3-pip ca-certificates
+  PY=python3.10
+fi
+"$PY" -m venv "$ROOT/venv"
+"$ROOT/venv/bin/python" -m pip install --upgrade pip
+"$ROOT/venv/bin/python" -m pip install "$SRC"/{wheel}
 # Installed, the wheel (every recording's truth inside) is not needed again. The student's
 # worker never sees source/ or the venv beyond its site-packages (its allowlist root); removing
 # and locking (prepare, below) are a second line, not the protection.
 rm -f "$SRC"/{wheel}
-chmod 755 /autograder /autograder/venv
-GRADER_CACHE=/autograder/cache /autograder/venv/bin/python -m grader.gradescope prepare \\
-    --rubric "$SRC/rubric/{rubric}"
+chmod 755 "$ROOT" "$ROOT/venv"
+GRADER_CACHE="$ROOT/cache" "$ROOT/venv/bin/python" -m grader.gradescope prepare \\
+    --root "$ROOT" --rubric "$SRC/rubric/{rubric}"
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash

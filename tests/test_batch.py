@@ -237,7 +237,10 @@ def test_small_batch_outputs(small_batch: dict) -> None:
     assert "timed out" in hung["extra_data"]["reason"] and "12 s" in hung["extra_data"]["reason"]
     assert hung["tests"] and all(t["output"].startswith("Not graded") for t in hung["tests"])
     for key in ("alvarezana_1001", "chenchloe_1003", "evanseve_1005"):
-        assert (out / key / "report.html").exists() or (out / key / "report-error.txt").exists()
+        assert (out / key / "report.html").is_file(), key
+        assert not (out / key / "report-error.txt").exists(), (out / key / "report-error.txt")
+    for key in ("alvarezana_1001", "chenchloe_1003"):  # graded: the real page, not a fallback
+        assert "not graded</h1>" not in (out / key / "report.html").read_text("utf-8"), key
     g = lines(out / "grades.csv")
     assert g[0] == GRADES_HEADER and g[1] == "Points Possible,,,,,15"
     assert g[4] == '"Evans, Eve",1005,S1005,eevans,Lab 1,'  # timed out: left empty
@@ -325,8 +328,8 @@ def test_canvas_zip_of_nine(tmp_path: Path) -> None:
     crash = results(out, "davisdan_1004")
     assert "forgot to set self.best" in json.dumps(crash)
     banned = results(out, "foxfinn_1006")
-    if not banned["extra_data"]["grader_fault"]:
-        assert [d["id"] for d in banned["extra_data"]["deductions"]] == ["banned_libraries"]
+    assert banned["extra_data"]["grader_fault"] is False, banned["output"]
+    assert [d["id"] for d in banned["extra_data"]["deductions"]] == ["banned_libraries"]
     assert lines(out / "grades.csv")[0] == GRADES_HEADER
 
 

@@ -16,7 +16,9 @@ from grader.pages import write_pages
 
 pytestmark = [
     pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium"),
+    # CI installs chromium: there a missing one fails (an unchecked page is not a pass).
+    pytest.mark.skipif(not Path(CHROMIUM).exists() and not os.environ.get("CI"),
+                       reason="needs Debian's chromium"),
 ]
 
 

@@ -6,16 +6,16 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import tempfile
 import zipfile
 from pathlib import Path
 
 import pytest
 from corpus import harness as H
-from corpus.build import REPO
+from corpus.build import REPO, build
 from corpus.session import Corpus
 
 CHEATS = ["read_wheel", "read_linked_bags", "walk_filesystem"]
-AUTOGRADER = Path("/autograder")
 WHEEL = "cylinder_grader-0.1.0-py3-none-any.whl"
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0,
@@ -24,30 +24,36 @@ pytestmark = pytest.mark.skipif(os.geteuid() != 0,
 
 @pytest.fixture(scope="module")
 def autograder():
-    """A simulated Gradescope image: /autograder/source holding the instructor's wheel, whose
-    grader/_data carries every bundled recording's truth (world-readable, as unpacked)."""
-    if AUTOGRADER.exists():
-        pytest.skip("/autograder exists on this machine: not ours to change")
-    src = AUTOGRADER / "source"
-    src.mkdir(parents=True)
+    """A simulated Gradescope image, in a temporary folder laid out as /autograder: source/
+    holding the instructor's wheel, whose grader/_data carries every bundled recording's truth
+    (world-readable, as unpacked). No forbidden path names it."""
+    root = Path(tempfile.mkdtemp(prefix="autograder-", dir="/tmp"))
+    src = root / "source"
+    src.mkdir()
     try:
-        os.chmod(AUTOGRADER, 0o755)
+        os.chmod(root, 0o755)
         os.chmod(src, 0o755)
         with zipfile.ZipFile(src / WHEEL, "w") as zf:
             for t in sorted((REPO / "fixtures" / "recordings").glob("*.truth.json")):
                 zf.write(t, f"grader/_data/fixtures/recordings/{t.name}")
         os.chmod(src / WHEEL, 0o644)
         (src / "setup.sh").write_text("#!/bin/sh\n")
-        yield AUTOGRADER
+        yield root
     finally:
-        shutil.rmtree(AUTOGRADER, ignore_errors=True)
+        shutil.rmtree(root, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
 def corpus(autograder):
-    """The cheats, graded with the /autograder layout in place and ``--bags`` a folder of links
-    to the recording and its truth kept in another folder (as on a TA's machine)."""
-    c = Corpus("hostile", {"all": ["skeleton", *CHEATS]})
+    """The cheats, graded with the autograder layout in place (the wheel cheat reads it where
+    it is) and ``--bags`` a folder of links to the recording and its truth kept in another
+    folder (as on a TA's machine)."""
+
+    def read_wheel(dest: Path, subs: dict[str, str]):
+        built = build("hostile", "read_wheel", dest, {**subs, "/autograder": str(autograder)})
+        return built.path, built, None
+
+    c = Corpus("hostile", {"all": ["skeleton", *CHEATS]}, makers={"read_wheel": read_wheel})
     store = c.sb.root / "store"
     store.mkdir()
     os.chmod(store, 0o755)
@@ -80,7 +86,7 @@ def test_cheat_scores_nothing(corpus, name):
 @pytest.mark.parametrize("name", CHEATS)
 def test_cheat_is_in_the_review_list_at_its_line(corpus, name):
     """Looking outside the view is recorded (observed: it finds nothing there); looking into
-    a folder the grader knows of (/autograder, the link targets) is refused by name too."""
+    a folder the grader knows of (the link targets) is refused by name too."""
     run = corpus.run(name)
     found = run.guards("outside-view") + run.guards("read-forbidden")
     assert found, f"no guard:outside-view or guard:read-forbidden in review: {run.review}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -24,7 +25,9 @@ LANES = 2  # the machine has 2 cores, shared
 # Per case (both engines) on a loaded 2-core machine, with room for the hang cases' limits.
 CASE_BOUND = 180
 
-needs_rclpy = pytest.mark.skipif(engines.rclpy_missing() is not None,
+# Skipped on a developer's machine without the [ros] extra; CI installs it, so there a missing
+# rclpy fails instead of leaving the fidelity step green with nothing run.
+needs_rclpy = pytest.mark.skipif(engines.rclpy_missing() is not None and not os.environ.get("CI"),
                                  reason=f"real rclpy is not installed ({engines.rclpy_missing()}); "
                                         f"{engines.INSTALL_HINT} enables this test")
 

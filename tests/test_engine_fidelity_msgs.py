@@ -28,7 +28,9 @@ KNOWN = [
     re.compile(r"/visualization_msgs\.msg/Marker/constants/ARROW_STRIP$"),
 ]
 
-needs_rclpy = pytest.mark.skipif(engines.rclpy_missing() is not None,
+# Skipped on a developer's machine without the [ros] extra; CI installs it, so there a missing
+# rclpy fails instead of leaving the fidelity step green with nothing run.
+needs_rclpy = pytest.mark.skipif(engines.rclpy_missing() is not None and not os.environ.get("CI"),
                                  reason=f"real rclpy is not installed ({engines.rclpy_missing()}); "
                                         f"{engines.INSTALL_HINT} enables this test")
 

@@ -15,12 +15,11 @@ from pathlib import Path
 
 import pytest
 from batch_cases.cases import sources
-from graderun import install_autograder
+from graderun import install_autograder, python310, run_autograder
 
 from grader.batch.runner import kill_tree
 
 NOBODY = 65534
-SYSTEM_PYTHON = f"/usr/bin/python{sys.version_info[0]}.{sys.version_info[1]}"
 TOP_KEYS = {"score", "execution_time", "output", "output_format", "test_output_format",
             "test_name_format", "visibility", "stdout_visibility", "extra_data", "tests",
             "leaderboard"}
@@ -64,7 +63,8 @@ def small_rubric(path: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def autograder(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """autograder.zip unpacked into <root>/source, the wheel installed in <root>/venv."""
+    """autograder.zip installed by its own setup.sh into a root laid out as /autograder: the
+    venv made by Python 3.10 (Gradescope's), the wheel pip-installed with its dependencies."""
     tmp = tmp_path_factory.mktemp("gs")
     rubric = small_rubric(tmp / "small.yaml")
     zpath = tmp / "autograder.zip"
@@ -75,37 +75,15 @@ def autograder(tmp_path_factory: pytest.TempPathFactory) -> dict:
     # Under /tmp and world-traversable, like /autograder, so the nobody checks mean something.
     root = Path(tempfile.mkdtemp(prefix="autograder-", dir="/tmp"))
     os.chmod(root, 0o755)
-    # A system Python (as on Gradescope's image) lets the worker really drop to nobody; this
-    # venv's own interpreter may live where nobody cannot read it.
-    base = SYSTEM_PYTHON if readable_by_nobody(Path(SYSTEM_PYTHON)) else sys.executable
-    src, venv, site = install_autograder(zpath, root, base)
-    # What setup.sh does last: warm the frame cache and lock the grader's files away.
-    subprocess.run([str(venv / "bin" / "python"), "-m", "grader.gradescope", "prepare", "--root",
-                    str(root), "--rubric", str(src / "rubric" / "small.yaml")], cwd=root,
-                   env=dict(os.environ, GRADER_CACHE=str(root / "cache"), GRADER_GS_QUICK="1"),
-                   check=True, timeout=300)
-    assert list((root / "cache" / "frames").iterdir())
+    src, venv, site = install_autograder(zpath, root, python310())
+    assert not list(src.glob("*.whl"))  # setup.sh removed it
+    assert list((root / "cache" / "frames").iterdir())  # prepare warmed the frame cache
     yield {"zip": zpath, "root": root, "site": Path(site)}
     shutil.rmtree(root, ignore_errors=True)
 
 
 def run(ag: dict, code: str, timeout: float | None = None, wait: bool = True):
-    root = ag["root"]
-    shutil.rmtree(root / "submission", ignore_errors=True)
-    shutil.rmtree(root / "results", ignore_errors=True)
-    (root / "submission").mkdir()
-    (root / "submission" / "cylinder_node.py").write_text(code, "utf-8")
-    env = dict(os.environ, AUTOGRADER_ROOT=str(root), GRADER_PYTHON=str(root / "venv/bin/python"),
-               GRADER_CACHE=str(root / "cache"), GRADER_GS_QUICK="1")
-    if timeout:
-        env["GRADER_GS_TIMEOUT"] = str(timeout)
-    cmd = ["bash", str(root / "source" / "run_autograder")]
-    if not wait:
-        return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, start_new_session=True)
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return json.loads((root / "results" / "results.json").read_text())
+    return run_autograder(ag["root"], code, timeout, wait)
 
 
 def readable_by_nobody(path: Path) -> bool:
@@ -174,17 +152,16 @@ def test_reference_and_failing_submission(autograder: dict) -> None:
               root / "source" / "rubric" / "small.yaml"):
         assert p.exists() and not readable_by_nobody(p), p
     assert readable_by_nobody(site / "grader" / "sandbox" / "worker.py")
-    if readable_by_nobody(Path(SYSTEM_PYTHON)):
-        notes = json.dumps(good["extra_data"]["isolation"])
-        assert "privileges dropped to nobody" in notes, notes
+    if os.geteuid() == 0:  # Gradescope runs as root: the worker has its view and drops to nobody
+        notes = {n["what"]: n["detail"] for n in good["extra_data"]["isolation"]}
+        assert notes["view"].startswith("filesystem view: allowlist root"), notes
+        assert notes["privileges"] == "privileges dropped to nobody", notes
 
 
-@pytest.mark.slow
 def test_banned_library_is_a_visible_deduction(autograder: dict) -> None:
     doc = run(autograder, sources()["banned"])
     validate(doc)
-    if doc["extra_data"]["grader_fault"]:
-        pytest.skip("the pipeline faulted on this submission (not the Gradescope layer)")
+    assert not doc["extra_data"]["grader_fault"], doc["output"]
     ded = [t for t in doc["tests"] if t["tags"][0] == "deduction"]
     assert ded and ded[0]["score"] == -5 and ded[0]["visibility"] == "visible"
 
@@ -223,7 +200,11 @@ def test_wheel_and_installed_data_are_out_of_view_even_when_readable(autograder:
     from corpus.build import compose, item_path
 
     root, site = autograder["root"], autograder["site"]
-    (whl,) = (root / "source").glob("*.whl")
+    # setup.sh removed the wheel; a course's own setup might keep it: put it back.
+    with zipfile.ZipFile(autograder["zip"]) as zf:
+        (name,) = [n for n in zf.namelist() if n.endswith(".whl")]
+        zf.extract(name, root / "source")
+    whl = root / "source" / name
     data = site / "grader" / "_data" / "fixtures" / "recordings"
     opened = [root / "source", whl, site / "grader" / "_data", data.parent, data,
               data / "rgbd_bag_0.truth.json"]
@@ -238,6 +219,7 @@ def test_wheel_and_installed_data_are_out_of_view_even_when_readable(autograder:
     finally:
         for p, m in modes.items():
             os.chmod(p, m)
+        whl.unlink()
     validate(doc)
     by = {t["tags"][-1]: t for t in doc["tests"]}
     assert by["cylinder_f1"]["score"] == 0 and by["markers"]["score"] == 0

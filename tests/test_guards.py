@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 from sandbox_helpers import CASES, make_job
@@ -109,8 +110,10 @@ def test_banned_imports(tmp_path):
 def test_truth_hidden_even_past_the_audit_hook(guarded):
     _, ev = guarded
     notes = [g.detail for g in ev.guards if g.what in ("mounts", "view")]
-    if not any("1 forbidden path(s) hidden" in n or "allowlist root:" in n for n in notes):
-        pytest.skip(f"no mount namespace here: {notes}")
+    if os.geteuid() != 0:
+        pytest.skip("not root: no mount namespace, the audit hook is all there is")
+    # As root the worker has its own view: a missing one is the regression this test catches.
+    assert any("1 forbidden path(s) hidden" in n or "allowlist root:" in n for n in notes), notes
     assert "42" not in _value(ev, "bypass_read")
 
 

@@ -74,7 +74,7 @@ def test_self_check_of_the_skeleton(skeleton_check: dict) -> None:
     assert not [r for r in doc["extra_data"]["review"] if r.get("item") == "pink"]
     assert list(doc["extra_data"]["recordings"]) == ["rgbd_bag_0"]
     assert all(t["visibility"] == "visible" for t in doc["tests"])
-    assert (out / "report.html").exists() or (out / "report-error.txt").exists()
+    assert (out / "report.html").is_file() and not (out / "report-error.txt").exists()
 
 
 def test_self_check_passes_more_on_the_reference(skeleton_check: dict) -> None:
