@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from grader.build import BuildError
+from grader.container import RECOMMENDED_MB, ContainerLimits, read_limits
 from grader.rubric import Rubric, RubricError, load_rubric
 from grader.yamlfile import load_yaml
 
@@ -26,7 +27,12 @@ MARGIN = 60.0  # our own deadline comes first, so the final results.json is ours
 # sampled rather than cut off. Measured on 2 shared cores: 79 s for a good node (every frame
 # of the 8 recordings checked) at load 3, 163 s at load 7.8; under 30 s for a sampled slow
 # node. 180 s leaves the node 360 s. Not applied to a deadline too short to split (tests).
+# The grader's work is one thread: on less than one CPU (Gradescope's default is half of one)
+# it takes longer in proportion, and the reserve with it (node_seconds).
 GRADER_RESERVE = 180.0
+# However little CPU there is, the node keeps this share of the deadline.
+NODE_FLOOR = 1 / 3
+SUPERVISED = "GRADER_GS_SUPERVISED"  # set in the grading child of run_autograder's supervisor
 HIDDEN_VISIBILITY = "after_published"
 TEST_KEYS = {"name", "number", "score", "max_score", "status", "output", "output_format",
              "tags", "visibility", "extra_data", "name_format"}
@@ -331,6 +337,7 @@ def gradescope_results(doc: dict[str, Any], rubric: Rubric) -> dict[str, Any]:
             "categories": cats,
             "review": [r for r in extra.get("review") or [] if r.get("kind") not in hidden],
             "isolation": extra.get("isolation") or [],
+            "container": extra.get("container"),
         },
     }
 
@@ -342,19 +349,83 @@ def _write(doc: dict[str, Any], path: Path) -> None:
     tmp.replace(path)
 
 
+def node_seconds(timeout: float, limits: ContainerLimits) -> float | None:
+    """Of our deadline, the seconds the student's node gets: what the grader's work leaves.
+
+    The grader's own work (:data:`GRADER_RESERVE`, measured with a core to itself) runs on
+    one thread, so it takes ``GRADER_RESERVE / cpus`` on less than one CPU: at Gradescope's
+    default half CPU, 360 s of a 540 s deadline. The node keeps at least :data:`NODE_FLOOR`.
+
+    Args:
+        timeout: Our deadline in seconds.
+        limits: The container's limits.
+
+    Returns:
+        The node's seconds; None for a deadline too short to split (tests): the rubric's own.
+    """
+    if timeout <= 2 * GRADER_RESERVE:
+        return None
+    return max(timeout - limits.wall_seconds(GRADER_RESERVE), NODE_FLOOR * timeout)
+
+
+def settings_advice(limits: ContainerLimits) -> str:
+    """What to choose in the assignment's Autograder Settings, for the TA."""
+    return (f"In the assignment's Autograder Settings, choose at least {RECOMMENDED_MB} MB of "
+            f"memory (this container has {limits.available_mb} MB), then regrade.")
+
+
+def memory_results(rubric: Rubric, limits: ContainerLimits, why: str,
+                   previous: dict[str, Any] | None, execution_time: float) -> dict[str, Any]:
+    """A visible result for a container too small for the grader itself.
+
+    Checks the grade had scored before (``previous``: the partial results.json) keep their
+    score; the rest say why they did not run. A grader fault: the student is not charged.
+
+    Args:
+        rubric: The rubric.
+        limits: The container's limits.
+        why: What happened ("the grader was killed by the kernel's OOM killer ...").
+        previous: The partial results written so far, if any.
+        execution_time: Seconds since the run began.
+
+    Returns:
+        The results document.
+    """
+    done = {}
+    for t in (previous or {}).get("tests") or []:
+        cid = (t.get("tags") or ["", ""])[-1]
+        if not str(t.get("output", "")).startswith("Not run"):
+            done[cid] = {k: v for k, v in t.items() if k not in ("number", "visibility")}
+    output = (f"The autograder ran out of memory: {why}. This is not the submission's fault, "
+              f"and a TA has been told. Checks not listed as scored did not run. "
+              f"{settings_advice(limits)}")
+    return {"score": round(sum(float(t["score"]) for t in done.values()), 4),
+            "execution_time": round(execution_time, 3), "output": output,
+            "output_format": "text", "visibility": "visible", "stdout_visibility": "hidden",
+            "tests": placeholder_tests(rubric, done, f"the autograder ran out of memory ({why})"),
+            "extra_data": {"partial": True, "out_of_memory": True, "grader_fault": True,
+                           "container": limits.to_dict(),
+                           "review": [{"item": "container", "kind": "container-memory",
+                                       "why": f"{why}. {settings_advice(limits)}"}]}}
+
+
 def run_autograder(root: Path, rubric: Rubric, timeout: float,
-                   quick: bool = False) -> dict[str, Any]:
+                   quick: bool = False, limits: ContainerLimits | None = None) -> dict[str, Any]:
     """Grade ``root/submission`` into ``root/results/results.json``, partial results first.
 
     A results.json with every check "not run yet" is written before grading starts and again
     after each check, so a run killed by Gradescope's global limit still shows per-check
     output. Our own deadline (``timeout``) comes before that limit and ends the run cleanly.
+    The node's share of it is planned on the CPUs the container has (:func:`node_seconds`);
+    a container with less memory than the grader itself needs gets a result saying which
+    Autograder Settings to choose, without grading.
 
     Args:
         root: The ``/autograder`` folder.
         rubric: The rubric.
         timeout: Seconds before we stop and write what we have.
         quick: Grade on the bundled 320x180 recordings (tests), not the 1280x720 default.
+        limits: The container's limits (default: read from the cgroup).
 
     Returns:
         The final results document.
@@ -362,18 +433,27 @@ def run_autograder(root: Path, rubric: Rubric, timeout: float,
     from grader.run import GradeOptions, grade
 
     started = time.monotonic()
+    limits = limits or read_limits()
     results = root / "results" / "results.json"
+    if limits.too_small():
+        doc = memory_results(rubric, limits, f"the container has {limits.memory_mb} MB, less "
+                             "than the grader itself needs", None, time.monotonic() - started)
+        _write(doc, results)
+        return doc
     notes = lock_down(root)
     done: dict[str, dict] = {}
     pending = ("the autograder stopped before this check ran (the whole run hit its time "
                "limit, or is still running)")
+    share = node_seconds(timeout, limits)
+    container = {**limits.to_dict(), "deadline_seconds": round(timeout, 1),
+                 "node_seconds": None if share is None else round(share, 1)}
 
     def partial(why: str, output: str) -> dict[str, Any]:
         return {"score": round(sum(float(t["score"]) for t in done.values()), 4),
                 "execution_time": round(time.monotonic() - started, 3), "output": output,
                 "output_format": "text", "visibility": "visible", "stdout_visibility": "hidden",
                 "tests": placeholder_tests(rubric, done, why),
-                "extra_data": {"partial": True, "notes": notes}}
+                "extra_data": {"partial": True, "notes": notes, "container": container}}
 
     running = ("Grading is running, or was stopped by the time limit before it finished. "
                "Checks not listed as scored did not run.")
@@ -388,8 +468,7 @@ def run_autograder(root: Path, rubric: Rubric, timeout: float,
 
     opts = GradeOptions(submission=root / "submission", out=root / "results" / "grader",
                         rubric=rubric, on_check=on_check, label="submission", quick=quick,
-                        submission_seconds=timeout - GRADER_RESERVE
-                        if timeout > 2 * GRADER_RESERVE else None)
+                        submission_seconds=share, container=limits)
     old = signal.signal(signal.SIGALRM, alarm)
     signal.setitimer(signal.ITIMER_REAL, max(1.0, timeout))
     try:
@@ -406,12 +485,78 @@ def run_autograder(root: Path, rubric: Rubric, timeout: float,
         signal.signal(signal.SIGALRM, old)
     doc = gradescope_results(graded.results, rubric)
     doc["extra_data"]["notes"] = notes
+    doc["extra_data"]["container"] = {**(doc["extra_data"].get("container") or {}), **container}
     _write(doc, results)
     return doc
 
 
+def _set_oom_score(value: int) -> None:
+    try:
+        with open("/proc/self/oom_score_adj", "w") as fh:
+            fh.write(str(value))
+    except OSError:
+        pass  # not root (lowering needs it), or no /proc: the kernel's own choice stands
+
+
+def supervise(argv: list[str], root: Path, rubric: Rubric) -> int:
+    """Run the grade in a child process; if the kernel kills it, say so in results.json.
+
+    In a container the kernel's OOM killer ends a process that takes the container past its
+    memory limit with SIGKILL, which nothing in that process can catch; Gradescope would
+    show a bare "Killed". This parent only waits (a few MB, never the OOM killer's choice), so
+    it can write a result that names the container's memory and the settings to choose.
+
+    Args:
+        argv: The command line of ``run``, passed on to the child.
+        root: The ``/autograder`` folder.
+        rubric: The rubric (for the tests of the result).
+
+    Returns:
+        The exit status for run_autograder: 0 whenever a result was written.
+    """
+    limits = read_limits()
+    kills = limits.oom_kills()
+    started = time.monotonic()
+    _set_oom_score(-500)
+    proc = subprocess.Popen([sys.executable, "-m", "grader.gradescope", *argv],
+                            env=dict(os.environ, **{SUPERVISED: "1"}),
+                            preexec_fn=lambda: _set_oom_score(0))
+    while True:
+        try:
+            rc = proc.wait()
+            break
+        except KeyboardInterrupt:
+            continue
+    if rc >= 0:
+        return rc
+    after = limits.oom_kills()
+    results = root / "results" / "results.json"
+    try:
+        previous = json.loads(results.read_text("utf-8"))
+    except (OSError, ValueError):
+        previous = None
+    mem = f"{limits.memory_mb} MB" if limits.memory_bytes is not None else (
+        f"no memory limit of its own ({limits.available_mb} MB machine)")
+    if kills is not None and after is not None and after > kills:
+        why = f"the grader was killed by the kernel's OOM killer: the container has {mem}"
+    else:
+        why = (f"the grader was killed ({_signal_name(-rc)}), most likely out of memory: the "
+               f"container has {mem}")
+    _write(memory_results(rubric, limits, why, previous, time.monotonic() - started), results)
+    print(f"grader gradescope: {why}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _signal_name(sig: int) -> str:
+    try:
+        return signal.Signals(sig).name
+    except ValueError:
+        return f"signal {sig}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m grader.gradescope run|prepare --root DIR --rubric FILE``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     p = argparse.ArgumentParser(prog="python -m grader.gradescope")
     p.add_argument("action", choices=["run", "prepare"])
     p.add_argument("--root", default=os.environ.get("AUTOGRADER_ROOT", "/autograder"))
@@ -428,6 +573,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.action == "prepare":
         prepare(rubric, root, quick)
         return EXIT_OK
+    if os.environ.get(SUPERVISED) != "1":
+        return supervise(argv, root, rubric)
     env = os.environ.get("GRADER_GS_TIMEOUT")
     timeout = args.timeout or (float(env) if env else GLOBAL_LIMIT - MARGIN)
     run_autograder(root, rubric, timeout, quick)

@@ -30,3 +30,5 @@ class GradeOptions:
     # Caps the rubric's limits.submission_seconds (Gradescope: a share of its own deadline).
     submission_seconds: float | None = None
     engine: str | None = None  # the ROS engine (grader.sandbox.engines); None: the rubric's
+    # The container's limits (grader.container.ContainerLimits); None: read from the cgroup.
+    container: Any = None

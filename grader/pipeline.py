@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from grader.checks.base import REGISTRY, CheckContext, CheckResult
+from grader.container import memory_failures, read_limits
 from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
@@ -164,6 +165,9 @@ class Pipeline:
         # The ROS engine both the student and the reference run on (timing compares like with like).
         self.engine = getattr(opts, "engine", None) or getattr(self.rubric, "engine", "standin")
         self.ros_distro = str(getattr(self.rubric, "ros", "humble"))
+        # The container's memory and CPUs (its cgroup): the worker's memory limit comes from it.
+        self.container = getattr(opts, "container", None) or read_limits()
+        self.container_review: list[dict[str, Any]] = []
 
     # -- steps -------------------------------------------------------------------------------
 
@@ -278,7 +282,7 @@ class Pipeline:
         return Limits(
             submission_seconds=budget if cap is None else min(budget, float(cap)),
             callback_seconds=float(lim.get("callback_seconds", 120)),
-            memory_mb=int(lim.get("memory_mb", 3072)),
+            memory_mb=self.container.worker_memory_mb(int(lim.get("memory_mb", 3072))),
             open_files=int(lim.get("open_files", 256)),
             max_restarts=int(lim.get("max_restarts", 3)),
             output_mb=int(lim.get("output_mb", 256)),
@@ -352,6 +356,7 @@ class Pipeline:
 
         t0 = time.monotonic()
         limits = self._limits()
+        oom_kills = self.container.oom_kills()
         tasks = self._frame_tasks(timing_dir, include_recordings=False)
         timing_ev = None
         if tasks:
@@ -419,6 +424,8 @@ class Pipeline:
         self.budget_cut = _budget_cut(ev, rec_tasks)
         if self.sampling is not None:
             self.sampling.cut = dict(self.budget_cut)
+        self.container_review = memory_failures(self.evidence, self.container, limits.memory_mb,
+                                                oom_kills)
         self._timed("student", t0)
 
     def _first_frame_colours(self) -> dict[str, set[str]]:
@@ -595,7 +602,7 @@ class Pipeline:
                                   "why": f"{'blocked' if g.blocked else 'observed'}: {g.detail}"})
         for n in self.notes:
             items.append({"item": "grader", "kind": "note", "why": n})
-        return items
+        return items + self.container_review
 
     # -- the whole run -----------------------------------------------------------------------
 
@@ -642,6 +649,9 @@ class Pipeline:
                 lines.append(f"The run was stopped: {run.stopped.short()}")
         if self.sampling is not None and (self.sampling.sampled or self.sampling.cut):
             lines.append(self.sampling.reason())
+        if self.container_review:
+            lines.append(f"Some frames ran out of memory: the container has "
+                         f"{self.container.memory_mb} MB (a TA has been told).")
         for res in checks:
             lines.append(f"{res.name}: {res.score:g}/{res.max_score:g}")
         for d in deductions:
@@ -651,7 +661,8 @@ class Pipeline:
         return "\n".join(lines)
 
     def extra_meta(self) -> dict[str, Any]:
-        meta: dict[str, Any] = {"seconds": self.seconds, "engine": self.engine_meta()}
+        meta: dict[str, Any] = {"seconds": self.seconds, "engine": self.engine_meta(),
+                                "container": self.container_meta()}
         if self.workspace is not None:
             meta["intake"] = {
                 "source_kind": self.workspace.source_kind,
@@ -708,6 +719,12 @@ class Pipeline:
         if cut:
             out["frames_cut_by_budget"] = list(cut)
         return out
+
+    def container_meta(self) -> dict[str, Any]:
+        """The container's limits and what the worker got (``extra_data.container``)."""
+        worker = self.container.worker_memory_mb(int(self.rubric.limits.get("memory_mb", 3072)))
+        return {**self.container.to_dict(), "worker_memory_mb": worker,
+                "submission_seconds": self._limits().submission_seconds}
 
     def engine_meta(self) -> dict[str, Any]:
         """Which ROS engine ran the node (results.json ``extra_data.engine``)."""

@@ -48,6 +48,25 @@ def apply_rlimits(limits: dict[str, Any]) -> list[str]:
     return notes
 
 
+def prefer_oom_kill() -> str | None:
+    """Make this process the kernel's first choice when the container runs out of memory.
+
+    In a container (Gradescope's 768 MB) the worker and the grader share one memory limit; the
+    OOM killer ends the process with the highest score, and by size that could be the grader,
+    which would lose the whole grade. At 1000 the worker goes first: the node loses the frame
+    it was on, and the grader lives to say so. Any process may raise its own score.
+
+    Returns:
+        None when set, else why not.
+    """
+    try:
+        with open("/proc/self/oom_score_adj", "w") as fh:
+            fh.write("1000")
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
 def enter_network_namespace() -> str | None:
     """Move the process into a new, empty network namespace (root only).
 

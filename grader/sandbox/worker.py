@@ -115,6 +115,10 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
         others = []
     runner_pid = os.getppid()  # the runner, unless it has died already
     view: list[str] | None = None
+    # Before any uid change: a process that dropped to nobody can no longer write its own /proc.
+    why = limits.prefer_oom_kill()
+    if why:
+        notes.append(("limits", f"OOM score not raised: {why}"))
     if job.get("drop_privileges", True) and os.geteuid() == 0:
         why = limits.enter_network_namespace()
         notes.append(("network", "network namespace: private (no interfaces up)" if why is None
