@@ -196,6 +196,16 @@ class Cgroup:
         return {"nr_periods": st.get("nr_periods", 0), "nr_throttled": st.get("nr_throttled", 0),
                 "throttled_s": st.get("throttled_usec", 0) / 1e6}
 
+    def kill(self) -> None:
+        """SIGKILL every process left in the group (an interrupted bench)."""
+        import signal
+
+        for pid in self.pids():
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+
     def remove(self) -> None:
         for d in (self.mem, self.cpu):
             if d is None or not d.exists():
@@ -316,8 +326,13 @@ def run_one(root: Path, sub: Path, memory: int | None, cpus: float | None, n: in
     try:
         with Sampler(cg) as sampler:
             t0 = time.monotonic()
-            proc = subprocess.run(["bash", str(root / "source" / "run_autograder")], env=env,
-                                  capture_output=True, text=True, preexec_fn=cg.join)
+            try:
+                proc = subprocess.run(["bash", str(root / "source" / "run_autograder")],
+                                      env=env, capture_output=True, text=True,
+                                      preexec_fn=cg.join)
+            except BaseException:
+                cg.kill()
+                raise
             wall = time.monotonic() - t0
         out = {"rc": proc.returncode, "wall": wall, "cgroup_peak": cg.peak_bytes(),
                "anon_peak": sampler.anon_peak, "oom_kills": cg.oom_kills(),
@@ -378,6 +393,10 @@ def main(argv: list[str] | None = None) -> int:
     if os.geteuid() != 0:
         print("bench/container.py makes cgroups: run it as root", file=sys.stderr)
         return 2
+    import signal
+
+    # A SIGTERM ends the bench through its finally blocks: its cgroups are removed.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     root = Path(args.root or tempfile.mkdtemp(prefix="autograder-", dir="/tmp"))
     if not (root / "cache").exists():
         root.mkdir(parents=True, exist_ok=True)
