@@ -220,32 +220,44 @@ def _own_v1_dir(controller: str) -> Path | None:
 
 
 @pytest.fixture
-def real_cgroup():
-    """A child memory and cpu cgroup of this process's own; removed afterwards."""
+def cgroup_factory():
+    """Makes child memory and cpu cgroups of this process's own; removes them afterwards."""
     if os.geteuid() != 0:
         pytest.skip("making a cgroup needs root")
     mem_base, cpu_base = _own_v1_dir("memory"), _own_v1_dir("cpu")
     if mem_base is None or cpu_base is None:
         pytest.skip("no cgroup v1 memory and cpu controllers here")
-    name = f"grader-test-{os.getpid()}"
-    mem, cpu = mem_base / name, cpu_base / name
-    mem.mkdir()
-    cpu.mkdir()
-    try:
-        (mem / "memory.limit_in_bytes").write_text(str(700 * MB))
-        (cpu / "cpu.cfs_period_us").write_text("100000")
-        (cpu / "cpu.cfs_quota_us").write_text("50000")
-        yield mem, cpu
-    finally:
-        for d in (mem, cpu):
-            for _ in range(50):
-                try:
-                    d.rmdir()
-                    break
-                except OSError:
-                    import time
+    made: list[Path] = []
 
-                    time.sleep(0.1)
+    def make(memory_mb: int, cpus: float | None = None) -> tuple[Path, Path]:
+        name = f"grader-test-{os.getpid()}-{len(made)}"
+        mem, cpu = mem_base / name, cpu_base / name
+        mem.mkdir()
+        made.append(mem)
+        cpu.mkdir()
+        made.append(cpu)
+        (mem / "memory.limit_in_bytes").write_text(str(memory_mb * MB))
+        if cpus is not None:
+            (cpu / "cpu.cfs_period_us").write_text("100000")
+            (cpu / "cpu.cfs_quota_us").write_text(str(int(cpus * 100000)))
+        return mem, cpu
+
+    yield make
+    import signal
+    import time
+
+    for d in made:
+        for pid in (d / "cgroup.procs").read_text().split() if d.exists() else []:
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except OSError:
+                pass
+        for _ in range(50):
+            try:
+                d.rmdir()
+                break
+            except OSError:
+                time.sleep(0.1)
 
 
 def _join_code(mem: Path, cpu: Path) -> str:
@@ -253,9 +265,9 @@ def _join_code(mem: Path, cpu: Path) -> str:
             f"open({str(cpu / 'cgroup.procs')!r}, 'w').write(str(os.getpid()))\n")
 
 
-def test_read_in_a_real_cgroup(real_cgroup) -> None:
+def test_read_in_a_real_cgroup(cgroup_factory) -> None:
     """A process moved into a 700 MB / 0.5 CPU cgroup reads exactly those limits."""
-    mem, cpu = real_cgroup
+    mem, cpu = cgroup_factory(700, 0.5)
     code = _join_code(mem, cpu) + (
         "import json\nfrom grader.container import read_limits\n"
         "l = read_limits()\nprint(json.dumps([l.memory_mb, l.cpus, l.memory_dir, l.usage_bytes()]))\n")
@@ -268,3 +280,129 @@ def test_read_in_a_real_cgroup(real_cgroup) -> None:
     assert cpus == pytest.approx(0.5)
     assert Path(memory_dir) == mem
     assert usage > 0
+
+
+def _joiner(mem: Path, cpu: Path):
+    def join() -> None:
+        for d in (mem, cpu):
+            (d / "cgroup.procs").write_text(str(os.getpid()))
+    return join
+
+
+HOG = ("        frame_id = msg.header.frame_id\n",
+       "        frame_id = msg.header.frame_id\n"
+       "        self._hog = bytearray(500 * 1024 * 1024)  # more than the container leaves\n")
+
+
+def test_node_past_the_containers_memory_loses_its_frames(cgroup_factory, tmp_path: Path
+                                                           ) -> None:
+    """In a real 700 MB cgroup the worker gets 700 - 320 MB; a node that needs 500 MB a frame
+    loses those frames with "the container has 700 MB", the TA gets a review item, and the
+    grade completes (the grader is not the one that runs out)."""
+    from batch_cases.cases import small_rubric
+    from graderun import REFERENCE
+
+    text = REFERENCE.read_text()
+    assert HOG[0] in text
+    sub = tmp_path / "hog"
+    sub.mkdir()
+    (sub / "cylinder_node.py").write_text(text.replace(HOG[0], HOG[1]))
+    rubric = small_rubric(tmp_path / "small.yaml", callback_seconds=60)
+    out = tmp_path / "out"
+    mem, cpu = cgroup_factory(700)
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "run", str(sub), "--out", str(out),
+                           "--rubric", str(rubric), "--quick"],
+                          capture_output=True, text=True, timeout=600, preexec_fn=_joiner(mem, cpu))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import json
+
+    doc = json.loads((out / "results.json").read_text())
+    extra = doc["extra_data"]
+    assert extra["container"]["memory_mb"] == 700
+    assert extra["container"]["worker_memory_mb"] == 700 - GRADER_SHARE_MB
+    items = [r for r in extra["review"] if r.get("kind") == "container-memory"]
+    assert len(items) == 1 and "the container has 700 MB" in items[0]["why"]
+    assert "Autograder Settings" in items[0]["why"]
+    assert "the container has 700 MB" in doc["output"]
+    lost = [t for t in doc["tests"] if "the container has 700 MB" in t.get("output", "")]
+    assert lost, "no check names the container's memory on the frames lost"
+    assert (out / "report.html").read_text().count("700 MB") >= 1
+
+
+def _gs_root(tmp_path: Path, code: str) -> tuple[Path, Path]:
+    from batch_cases.cases import small_rubric
+
+    root = tmp_path / "autograder"
+    (root / "submission").mkdir(parents=True)
+    (root / "submission" / "cylinder_node.py").write_text(code)
+    rubric = small_rubric(tmp_path / "small.yaml", callback_seconds=60)
+    return root, rubric
+
+
+def test_container_too_small_for_the_grader_says_which_settings(cgroup_factory,
+                                                                 tmp_path: Path) -> None:
+    """A real 400 MB cgroup: no grade is tried; results.json says what to choose."""
+    import json
+
+    from graderun import REFERENCE
+
+    root, rubric = _gs_root(tmp_path, REFERENCE.read_text())
+    mem, cpu = cgroup_factory(400, 0.5)
+    proc = subprocess.run([sys.executable, "-m", "grader.gradescope", "run", "--root", str(root),
+                           "--rubric", str(rubric)], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, GRADER_GS_QUICK="1"), preexec_fn=_joiner(mem, cpu))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads((root / "results" / "results.json").read_text())
+    assert doc["extra_data"]["out_of_memory"] is True
+    assert doc["extra_data"]["container"]["memory_mb"] == 400
+    assert doc["extra_data"]["container"]["cpus"] == 0.5
+    assert "the container has 400 MB" in doc["output"]
+    assert "Autograder Settings" in doc["output"]
+    assert all(t["output"].startswith("Not run: the autograder ran out of memory")
+               for t in doc["tests"])
+
+
+def test_killed_grader_leaves_a_visible_result(tmp_path: Path) -> None:
+    """The grading process dies of SIGKILL (what the OOM killer sends); run_autograder's
+    parent writes a result that says so, keeps the checks' list, and exits 0."""
+    import json
+    import signal
+    import time
+
+    from batch_cases.cases import sources
+
+    root, rubric = _gs_root(tmp_path, sources()["hanging"])
+    sup = subprocess.Popen([sys.executable, "-m", "grader.gradescope", "run", "--root",
+                            str(root), "--rubric", str(rubric)],
+                           env=dict(os.environ, GRADER_GS_QUICK="1"),
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    results = root / "results" / "results.json"
+    deadline = time.monotonic() + 120
+    while not results.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert results.exists()
+    children = Path(f"/proc/{sup.pid}/task/{sup.pid}/children").read_text().split()
+    assert len(children) == 1
+    os.kill(int(children[0]), signal.SIGKILL)
+    _, err = sup.communicate(timeout=60)
+    assert sup.returncode == 0, err
+    doc = json.loads(results.read_text())
+    assert doc["extra_data"]["out_of_memory"] is True
+    assert "the grader was killed (SIGKILL)" in doc["output"]
+    assert "Autograder Settings" in doc["output"]
+    assert len(doc["tests"]) == 10
+    assert all(t["output"].startswith("Not run") for t in doc["tests"])
+
+
+def test_node_seconds_on_the_cpus_there_are() -> None:
+    from grader.gradescope import GRADER_RESERVE, node_seconds
+
+    def lim(cpus: float) -> ContainerLimits:
+        return ContainerLimits(memory_bytes=768 * MB, cpus=cpus, machine_memory_bytes=4096 * MB,
+                               machine_cpus=2)
+
+    assert node_seconds(540, lim(2)) == pytest.approx(540 - GRADER_RESERVE)
+    assert node_seconds(540, lim(1)) == pytest.approx(540 - GRADER_RESERVE)
+    assert node_seconds(540, lim(0.5)) == pytest.approx(540 - 2 * GRADER_RESERVE)
+    assert node_seconds(540, lim(0.1)) == pytest.approx(540 / 3)  # the node's floor
+    assert node_seconds(6, lim(0.5)) is None  # too short to split: the rubric's own
