@@ -343,6 +343,12 @@ def run_one(root: Path, sub: Path, memory: int | None, cpus: float | None, n: in
     res = root / "results" / "results.json"
     doc = json.loads(res.read_text()) if res.exists() else None
     out["doc"] = doc
+    full = root / "results" / "grader" / "results.json"
+    extra = (json.loads(full.read_text()).get("extra_data") or {}) if full.exists() else {}
+    out["seconds"] = {k: v for k, v in (extra.get("seconds") or {}).items()
+                      if not k.startswith("check:")}
+    samp = extra.get("sampling") or {}
+    out["sampling"] = {k: samp[k] for k in ("sampled", "stride", "cut_by_budget") if k in samp}
     out["outcome"] = outcome(proc.returncode, doc)
     return out
 
@@ -432,6 +438,8 @@ def main(argv: list[str] | None = None) -> int:
                    "worker_vmpeak_mb": w.get("VmPeak", 0) // MB,
                    "oom_kills": r["oom_kills"], "throttling": th,
                    "container": (doc.get("extra_data") or {}).get("container"),
+                   "seconds": r["seconds"], "sampling": r["sampling"],
+                   "load": [round(x, 2) for x in os.getloadavg()],
                    "output": str(doc.get("output", ""))[:600]}
             rows.append(row)
             if n == 0:
@@ -445,6 +453,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"{int(th['nr_throttled']):>6} {th['throttled_s']:>6.1f} s", flush=True)
             if r["outcome"] != "ok":
                 print(f"    output: {row['output'][:400]!r}", flush=True)
+            if r["seconds"]:
+                print(f"    seconds: {json.dumps(r['seconds'])}; sampling: "
+                      f"{json.dumps(r['sampling'])}", flush=True)
+            print(f"    load after: {row['load']}", flush=True)
             if args.json:
                 with open(args.json, "a") as fh:
                     fh.write(json.dumps(row) + "\n")
