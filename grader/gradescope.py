@@ -23,13 +23,15 @@ EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 GLOBAL_LIMIT = 600.0  # Gradescope's default time limit for the whole run
 MARGIN = 60.0  # our own deadline comes first, so the final results.json is ours
 # Of our deadline, what the grader's own work may need at 1280x720 (decode, checks, the
-# reference's timing, the report); the student's node gets the rest, so a slow node is
-# sampled rather than cut off. Measured on 2 shared cores: 79 s for a good node (every frame
-# of the 8 recordings checked) at load 3, 163 s at load 7.8; under 30 s for a sampled slow
-# node. 180 s leaves the node 360 s. Not applied to a deadline too short to split (tests).
-# The grader's work is one thread: on less than one CPU (Gradescope's default is half of one)
-# it takes longer in proportion, and the reserve with it (node_seconds).
-GRADER_RESERVE = 180.0
+# reference's timing, the report) on one CPU; the student's node gets the rest, so a slow node
+# is sampled rather than cut off. The grader's work is one thread: on less than one CPU
+# (Gradescope's default is half of one) it takes longer in proportion, and the reserve with
+# it (node_seconds): 90 s on a CPU or more, 180 s on half a CPU (the node gets 450 s or 360 s
+# of 540). Measured by bench/container.py on 2 cores shared at load 8: all but the node's run
+# took 24 s for the reference (every frame of the 8 recordings checked) and 25 s for a node
+# publishing five full-size clouds (sampled) at 0.5 CPU, 35 s for the latter at 1 CPU.
+# Not applied to a deadline too short to split (tests).
+GRADER_RESERVE = 90.0
 # However little CPU there is, the node keeps this share of the deadline.
 NODE_FLOOR = 1 / 3
 SUPERVISED = "GRADER_GS_SUPERVISED"  # set in the grading child of run_autograder's supervisor
@@ -352,9 +354,10 @@ def _write(doc: dict[str, Any], path: Path) -> None:
 def node_seconds(timeout: float, limits: ContainerLimits) -> float | None:
     """Of our deadline, the seconds the student's node gets: what the grader's work leaves.
 
-    The grader's own work (:data:`GRADER_RESERVE`, measured with a core to itself) runs on
-    one thread, so it takes ``GRADER_RESERVE / cpus`` on less than one CPU: at Gradescope's
-    default half CPU, 360 s of a 540 s deadline. The node keeps at least :data:`NODE_FLOOR`.
+    The grader's own work (:data:`GRADER_RESERVE` on one CPU) runs on one thread, so it
+    takes ``GRADER_RESERVE / cpus`` on less than one CPU: at Gradescope's default half CPU,
+    180 s of a 540 s deadline, leaving the node 360 s. The node keeps at least
+    :data:`NODE_FLOOR` of the deadline.
 
     Args:
         timeout: Our deadline in seconds.
