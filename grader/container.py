@@ -17,9 +17,11 @@ GRADER_SHARE_MB = 320
 # Below this the grader itself cannot run a grade of the default recordings: a container
 # this small gets a result that says which memory to choose, before grading starts.
 GRADER_MINIMUM_MB = 512
-# Memory to choose in the Autograder Settings, from bench/container.py's peaks (the grader,
-# the worker and the interpreter's page cache beside them).
-RECOMMENDED_MB = 1536
+# Memory to choose in the Autograder Settings. bench/container.py measured the container's
+# anonymous memory at up to 1.83 GB (grader 1.66-1.82 GB, worker under 200 MB) for the
+# reference and a node publishing five full-size clouds: 2 GB passed, 3 GB leaves room. To be
+# measured again once the grader's own peak is 250 MB (then the default 768 MB should do).
+RECOMMENDED_MB = 3072
 
 
 @dataclass(frozen=True)
