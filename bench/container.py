@@ -6,8 +6,9 @@ Usage (as root, on a machine with cgroup v1 ``memory`` and ``cpu`` controllers o
         [--subjects reference stage_bytes slow_dense_normals] [--layout dev|installed]
         [--root DIR] [--full-from DIR] [--json out.json]
 
-Lays out a Gradescope root once (``--root`` reuses one): ``installed`` does what setup.sh does
-(bench/gradescope_run.py's build: the wheel installed into ROOT/venv, then prepare); ``dev``
+Lays out a Gradescope root once (``--root`` reuses one): ``installed`` runs the zip's own
+setup.sh (``--python``, default python3.10, makes ROOT/venv; the wheel is installed with its
+dependencies; the 1280x720 recordings are prepared); ``dev``
 runs the checkout's own interpreter (this venv) with the zip's run_autograder and rubric and a
 prepared ROOT/cache. Then, per subject, it makes a child memory cgroup (under this process's
 own, so every limit above still holds) and a child cpu cgroup, puts run_autograder in both,
@@ -113,6 +114,22 @@ def dev_root(rubric_path: Path, root: Path, full_from: Path | None) -> None:
                     "--rubric", str(src / "rubric" / rubric_path.name)], cwd=root, check=True,
                    env=dict(os.environ, GRADER_CACHE=str(root / "cache")))
     print(f"setup (prepare): {time.monotonic() - t0:.1f} s", flush=True)
+
+
+def installed_root(rubric_path: Path, root: Path, full_from: Path | None, python: str) -> None:
+    """Lay out ``root`` as setup.sh does: the zip unpacked, the wheel installed into
+    ROOT/venv from ``python`` with its dependencies, the 1280x720 recordings prepared."""
+    sys.path.insert(0, str(REPO / "tests"))
+    from graderun import install_autograder
+
+    zpath = root / "autograder.zip"
+    subprocess.run([sys.executable, "-m", "grader.cli", "gradescope", "build", "--out",
+                    str(zpath), "--rubric", str(rubric_path)], check=True, cwd=REPO)
+    if full_from is not None:
+        shutil.copytree(full_from, root / "cache" / "full", dirs_exist_ok=True)
+    t0 = time.monotonic()
+    install_autograder(zpath, root, python, quick=False)
+    print(f"setup.sh: {time.monotonic() - t0:.1f} s", flush=True)
 
 
 def python_of(root: Path) -> str:
@@ -390,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--subjects", nargs="+", default=["reference", "stage_bytes",
                                                      "slow_dense_normals"])
     p.add_argument("--layout", choices=["dev", "installed"], default="dev")
+    p.add_argument("--python", default=shutil.which("python3.10") or sys.executable,
+                   help="the interpreter setup.sh makes the venv from (installed layout)")
     p.add_argument("--rubric", default=str(REPO / "rubrics" / "assignment1.yaml"))
     p.add_argument("--root", default=None, help="a prepared root to reuse (or to make here)")
     p.add_argument("--full-from", default=None,
@@ -409,9 +428,7 @@ def main(argv: list[str] | None = None) -> int:
         os.chmod(root, 0o755)
         full = Path(args.full_from) if args.full_from else None
         if args.layout == "installed":
-            from gradescope_run import build_root
-
-            build_root(Path(args.rubric), root, full)
+            installed_root(Path(args.rubric), root, full, args.python)
         else:
             dev_root(Path(args.rubric), root, full)
     print(f"root: {root} ({'installed' if (root / 'venv').exists() else 'dev'} layout); "
