@@ -14,6 +14,12 @@ _UNLIMITED = 1 << 60
 # The grader's own process at its peak on the default recordings (the target of its memory
 # work: 250 MB), with room for the interpreter's fragmentation: what a worker is never given.
 GRADER_SHARE_MB = 320
+# The worker's limit is on address space, which runs well above the memory it uses
+# (libraries mapped, thread stacks, malloc arenas): bench/container.py saw VmPeak 350-440 MB
+# against 170-260 MB anonymous. This much more address space than the memory left keeps a
+# node within the container from a MemoryError; past the memory really left, the kernel's OOM
+# killer ends the worker (its score is 1000), not the grader.
+ADDRESS_SLACK_MB = 512
 # Below this the grader itself cannot run a grade of the default recordings: a container
 # this small gets a result that says which memory to choose, before grading starts.
 GRADER_MINIMUM_MB = 512
@@ -58,12 +64,12 @@ class ContainerLimits:
             wanted_mb: The rubric's ``limits.memory_mb``.
 
         Returns:
-            ``wanted_mb``, or the container's memory less :data:`GRADER_SHARE_MB` when that is
-            smaller (never below 64 MB: a worker that cannot start is no grade at all).
+            ``wanted_mb``, or the container's memory less :data:`GRADER_SHARE_MB`, as address
+            space (plus :data:`ADDRESS_SLACK_MB`), when that is smaller.
         """
         if self.memory_bytes is None:
             return wanted_mb
-        return max(64, min(wanted_mb, self.memory_mb - GRADER_SHARE_MB))
+        return max(64, min(wanted_mb, self.memory_mb - GRADER_SHARE_MB + ADDRESS_SLACK_MB))
 
     def too_small(self) -> bool:
         """Whether the container's memory is below what the grader itself needs."""

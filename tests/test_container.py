@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from grader.container import GRADER_SHARE_MB, MB, ContainerLimits, read_limits
+from grader.container import ADDRESS_SLACK_MB, GRADER_SHARE_MB, MB, ContainerLimits, read_limits
 
 MEMINFO = "MemTotal:       24683768 kB\nMemFree:        1000000 kB\n"
 V1_NOLIMIT = "9223372036854771712"
@@ -75,7 +75,8 @@ def test_v1_gradescope_default(tmp_path: Path) -> None:
     assert lim.machine_memory_bytes == 24683768 * 1024
     assert lim.usage_bytes() == 123456789
     assert lim.oom_kills() == 2
-    assert lim.worker_memory_mb(3072) == 768 - GRADER_SHARE_MB
+    assert lim.worker_memory_mb(3072) == 768 - GRADER_SHARE_MB + ADDRESS_SLACK_MB
+    assert lim.worker_memory_mb(512) == 512
     assert lim.wall_seconds(90) == pytest.approx(180)
     assert lim.describe() == "768 MB, 0.5 CPU (cgroup v1)"
 
@@ -296,9 +297,9 @@ HOG = ("        frame_id = msg.header.frame_id\n",
 
 def test_node_past_the_containers_memory_loses_its_frames(cgroup_factory, tmp_path: Path
                                                            ) -> None:
-    """In a real 700 MB cgroup the worker gets 700 - 320 MB; a node that needs 500 MB a frame
-    loses those frames with "the container has 700 MB", the TA gets a review item, and the
-    grade completes (the grader is not the one that runs out)."""
+    """In a real 700 MB cgroup a node that needs 500 MB a frame beside the grader fills the
+    container: the kernel ends the worker, not the grader (its OOM score), the frames are lost
+    with "the container has 700 MB", the TA gets a review item, and the grade completes."""
     from batch_cases.cases import small_rubric
     from graderun import REFERENCE
 
@@ -319,7 +320,7 @@ def test_node_past_the_containers_memory_loses_its_frames(cgroup_factory, tmp_pa
     doc = json.loads((out / "results.json").read_text())
     extra = doc["extra_data"]
     assert extra["container"]["memory_mb"] == 700
-    assert extra["container"]["worker_memory_mb"] == 700 - GRADER_SHARE_MB
+    assert extra["container"]["worker_memory_mb"] == 700 - GRADER_SHARE_MB + ADDRESS_SLACK_MB
     items = [r for r in extra["review"] if r.get("kind") == "container-memory"]
     assert len(items) == 1 and "the container has 700 MB" in items[0]["why"]
     assert "Autograder Settings" in items[0]["why"]
