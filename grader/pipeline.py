@@ -413,6 +413,12 @@ class Pipeline:
         # The same measure as the lag check's (CPU time, the least of the timing runs), so
         # the frames judged do not move with the machine's load.
         per_frame = timing_speed(timing_rec)
+        if per_frame is not None:
+            # Planned on CPU time (repeatable), spent in wall time: on a CPU quota (0.5 vCPU on
+            # Gradescope) a second of the node's work takes two. The container's size is a
+            # setting, not noise: this moves the judged frames between containers, never
+            # between grades in one.
+            per_frame = self.container.wall_seconds(per_frame)
         if per_frame is None and timing_rec is not None and timing_rec.cut:
             # Not one timing frame finished within the timing run's cap: at least that long.
             per_frame = TIMING_SHARE * limits.submission_seconds
