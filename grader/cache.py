@@ -137,58 +137,51 @@ def _leftover(p: Path, now: float) -> bool:
 
 
 def _frames_entry(p: Path, now: float) -> Entry:
-    from grader.recordings.framecache import FORMAT, fingerprint
+    from grader.recordings.framecache import FORMAT
 
-    e = Entry(PARTS["frames"], p, size_of(p), _used(p))
+    return _derived_entry("frames", p, now, "index.json", FORMAT, with_max_frames=True)
+
+
+def _truth_entry(p: Path, now: float) -> Entry:
+    from grader.recordings.parsedcache import FORMAT
+
+    return _derived_entry("frames-truth", p, now, "meta.json", FORMAT, with_max_frames=False)
+
+
+def _derived_entry(part: str, p: Path, now: float, meta: str, fmt: object,
+                   with_max_frames: bool) -> Entry:
+    """One recording's folder of a cache made from it (``frames/`` or ``frames-truth/``),
+    stale when it is a leftover, incomplete, of another format, or its recording changed."""
+    from grader.recordings.framecache import fingerprint
+
+    e = Entry(PARTS[part], p, size_of(p), _used(p))
     if _leftover(p, now):
         e.stale = "left by an interrupted grade"
         return e
     if p.name.startswith("."):
         return e
-    doc = _json(p / "index.json")
+    doc = _json(p / meta)
     if doc is None:
         e.stale = "incomplete"
         return e
-    if doc.get("format") != FORMAT:
+    if doc.get("format") != fmt:
         e.stale = "made by another version of the grader"
         return e
-    src = doc.get("source") if isinstance(doc.get("source"), dict) else {}
+    src = doc.get("source")
+    if not isinstance(src, dict):
+        # A frame cache always names its recording; a decoded one made without may not.
+        if with_max_frames:
+            e.stale = "its recording is gone"
+        return e
     e.source, e.source_bytes = src.get("path"), int(src.get("size") or 0)
     try:
-        now_fp = fingerprint(e.source or "", src.get("topic") or "", src.get("max_frames"))
+        now_fp = fingerprint(e.source or "", src.get("topic") or "",
+                             src.get("max_frames") if with_max_frames else None)
     except Exception:  # noqa: BLE001 - gone, unreadable, or no path at all
         e.stale = "its recording is gone"
         return e
     if now_fp != src:
         e.stale = "its recording changed"
-    return e
-
-
-def _truth_entry(p: Path, now: float) -> Entry:
-    from grader.recordings.framecache import fingerprint
-    from grader.recordings.parsedcache import FORMAT
-
-    e = Entry(PARTS["frames-truth"], p, size_of(p), _used(p))
-    if _leftover(p, now):
-        e.stale = "left by an interrupted grade"
-        return e
-    if p.name.startswith("."):
-        return e
-    doc = _json(p / "meta.json")
-    if doc is None:
-        e.stale = "incomplete"
-        return e
-    if doc.get("format") != FORMAT:
-        e.stale = "made by another version of the grader"
-        return e
-    src = doc.get("source")
-    if isinstance(src, dict):
-        e.source, e.source_bytes = src.get("path"), int(src.get("size") or 0)
-        try:
-            if fingerprint(e.source or "", src.get("topic") or "", None) != src:
-                e.stale = "its recording changed"
-        except Exception:  # noqa: BLE001
-            e.stale = "its recording is gone"
     return e
 
 
