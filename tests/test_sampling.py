@@ -84,11 +84,13 @@ def _sleepy(dest: Path) -> Path:
 # A whole grade whose node sleeps through its budget (about 45 s): slow, run in CI.
 @pytest.mark.slow
 def test_a_slow_correct_node_is_sampled_and_loses_only_the_lag_point(tmp_path: Path) -> None:
-    # A budget of 70 s: the first run of the two timing frames (about 4 s each) and the probes
-    # leave about 55 s (the timing runs after the first and the reference's are the grader's
-    # time), which cannot hold the 16 recorded frames at the node's measured speed but holds
-    # the 11 of a stride of 2, or the 7 of a stride of 4, with room for a loaded machine.
-    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=70)
+    # A budget of 60 s: the first run of the two timing frames (about 4 s each) and the probes
+    # leave about 45 s (the timing runs after the first and the reference's are the grader's
+    # time), which cannot hold the 16 recorded frames at the node's measured speed (3.3 s
+    # each, 53 s) but holds the 11 of a stride of 2, or the 7 of a stride of 4, with room for
+    # a loaded machine. (At 70 s the 16 frames came within a second of fitting: a loaded
+    # machine tipped the plan either way.)
+    rubric = small_rubric(tmp_path, timing_frames=2, submission_seconds=60)
     _sleep_is_never_fast(rubric)
     names = ["rgbd_bag_0", "rgbd_bag_1", "rgbd_bag_2"]
     bag_dir = bags(tmp_path, names)
