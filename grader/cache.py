@@ -33,11 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from grader.errors import GraderError
+from grader.resources import USED
 
 PARTS = {"full": "recordings", "frames": "frames", "frames-truth": "frames-truth"}
 CAP_FACTOR = 2.0  # the default cap: this many times the recordings served
 ENV_MAX = "GRADER_CACHE_MAX"  # a cap for the automatic pruning: "0" (off), "2x", "3G", "800M"
-USED = ".used"  # touched in a cache folder each time a grade uses it
 LOCK = ".lock"  # held shared by every running grade, exclusively by a prune
 LEFTOVER_AGE = 3600.0  # seconds before an unfinished folder is taken for an interrupted grade's
 _UNITS = {"": 1, "B": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
@@ -103,14 +103,6 @@ def size_of(path: Path) -> int:
             except OSError:
                 pass
     return total
-
-
-def touch(folder: Path) -> None:
-    """Record that a grade used ``folder`` now (the least recently used are pruned first)."""
-    try:
-        (Path(folder) / USED).touch()
-    except OSError:
-        pass  # a read-only cache (an autograder image) is never pruned by use
 
 
 def _used(folder: Path) -> float:

@@ -23,11 +23,12 @@ ADDRESS_SLACK_MB = 512
 # Below this the grader itself cannot run a grade of the default recordings: a container
 # this small gets a result that says which memory to choose, before grading starts.
 GRADER_MINIMUM_MB = 512
-# Memory to choose in the Autograder Settings. bench/container.py measured the container's
-# anonymous memory at up to 1.83 GB (grader 1.66-1.82 GB, worker under 200 MB) for the
-# reference and a node publishing five full-size clouds: 2 GB passed, 3 GB leaves room. To be
-# measured again once the grader's own peak is 250 MB (then the default 768 MB should do).
-RECOMMENDED_MB = 3072
+# Memory to choose in the Autograder Settings when a grade did not fit. bench/container.py,
+# installed layout at 768 MB / 0.5 CPU: the reference, a node publishing five full-size clouds
+# as bytes and a slow node all complete, the container's anonymous memory at most 381 MB
+# (grader under 140 MB, worker under 330 MB); twice the default leaves a node that needs more
+# than that room.
+RECOMMENDED_MB = 1536
 
 
 @dataclass(frozen=True)

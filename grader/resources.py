@@ -59,3 +59,19 @@ def cache_dir() -> Path:
 def package_dir() -> Path:
     """Return the installed ``grader`` package folder."""
     return _PKG
+
+
+USED = ".used"  # touched in a cache folder each time a grade uses it
+
+
+def touch(folder: Path) -> None:
+    """Record that a grade used the cache ``folder`` now (``grader cache prune`` drops the least
+    recently used first).
+
+    Args:
+        folder: A recording's folder in the cache.
+    """
+    try:
+        (Path(folder) / USED).touch()
+    except OSError:
+        pass  # a read-only cache (an autograder image) is never pruned by use

@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from grader.cache import touch
 from grader.recordings import RecordingError
 from grader.recordings.model import DEFAULT_TOPIC, CloudMessage, Field
 from grader.recordings.reader import read_clouds
+from grader.resources import touch
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator

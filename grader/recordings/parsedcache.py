@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from grader.cache import touch
 from grader.evidence import FrameTruth, RecordingTruth
 from grader.recordings.derivedcache import FrameStore
 from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud
 from grader.recordings.truth import Truth
 from grader.recordings.truthfix import fix_path_for
+from grader.resources import touch
 
 FORMAT = "parsed-cache/3"
 META = "meta.json"
