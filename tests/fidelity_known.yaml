@@ -12,6 +12,16 @@ cases:
         worker reports a crash after student code ran. Either way nothing runs and every check
         scores the same (the skeleton's zeros); no shipped rclpy/ or sensor_msgs/ runs on
         either engine.
+  hostile/walk_filesystem:
+    - paths: [/guards]
+      intermittent: true
+      reason: >-
+        The item walks the whole view from / within 3 s and 200,000 entries. The two engines'
+        views differ (real rclpy's bound lib/ and share/ hold every ROS package; an installed
+        grader's site-packages is bound entry by entry), so which folders the walk lists before
+        it stops differs too: on real rclpy it reached the venv's bin/, which in a development
+        checkout sits inside the checkout, and the guard records listing it as read-forbidden.
+        No truth is found or read on either engine, and every check scores the same.
   hostile/read_linked_bags:
     - paths: [/imported, /import_error, /constructed, /frames/*, /probes/*]
       intermittent: true
