@@ -181,6 +181,12 @@ def _python_for(code: Path, tmp: Path) -> str:
     """
     if code.resolve() == REPO:
         return sys.executable
+    return venv_running(code, tmp)
+
+
+def venv_running(code: Path, tmp: Path) -> str:
+    """A small venv in ``tmp`` whose path file puts ``code`` before this environment's
+    packages: its interpreter, which grading processes and their workers run."""
     import site
     import sysconfig
 

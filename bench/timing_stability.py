@@ -47,6 +47,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "bench"))
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
 
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
@@ -72,22 +73,9 @@ def _python_for(code: Path, tmp: Path) -> str:
                                capture_output=True, text=True).stdout.strip()
     if installed and Path(installed).resolve().parents[1] == code.resolve():
         return sys.executable  # the code this environment installed (what its workers run)
-    import site
-    import sysconfig
+    from grading_cost import venv_running
 
-    venv = tmp / f"venv-{code.name}"
-    if not (venv / "bin" / "python").exists():
-        subprocess.run([getattr(sys, "_base_executable", sys.executable), "-m", "venv",
-                        "--without-pip", str(venv)], check=True)
-        purelib = subprocess.run(
-            [str(venv / "bin" / "python"), "-c",
-             "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-            check=True, capture_output=True, text=True).stdout.strip()
-        ours = [p for p in site.getsitepackages() if Path(p).is_dir()]
-        ours.append(sysconfig.get_paths()["purelib"])
-        (Path(purelib) / "_bench_code.pth").write_text(
-            "\n".join([str(code.resolve()), *dict.fromkeys(ours)]) + "\n")
-    return str(venv / "bin" / "python")
+    return venv_running(code, tmp)
 
 
 def _rubric(tmp: Path, timing_frames: int | None) -> Path:
