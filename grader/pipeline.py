@@ -20,7 +20,13 @@ from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
-from grader.timing_runs import REPEAT_SECONDS, Subject, first_run, repeat_timing
+from grader.timing_runs import (
+    REFERENCE_RUNS,
+    REPEAT_SECONDS,
+    Subject,
+    first_run,
+    repeat_timing,
+)
 
 if TYPE_CHECKING:
     from grader.options import GradeOptions
@@ -529,7 +535,8 @@ class Pipeline:
         self.progress.step("reference", "timing the reference on the same frames")
         tasks = job.frame_tasks
         subject = first_run(lambda n, cap: run_job(dataclasses.replace(
-            job, frame_tasks=self._timing_tasks(tasks, n), limits=_capped(job.limits, cap))))
+            job, frame_tasks=self._timing_tasks(tasks, n), limits=_capped(job.limits, cap))),
+            runs=REFERENCE_RUNS)
         self.reference_evidence = subject.first
         return subject
 

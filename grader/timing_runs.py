@@ -10,11 +10,15 @@ import numpy as np
 
 from grader.evidence import RecordingRun, RunEvidence
 
-MAX_RUNS = 3  # timing runs of a node: the first and up to two more
+MAX_RUNS = 4  # timing runs of a node: the first and up to three more
+# The reference's: it is the yardstick every cost is divided by, and cheap (a second or two
+# a run), so its least is taken over more runs than a node's; a fresh worker each.
+REFERENCE_RUNS = 6
 # Seconds the runs after the first may take, for the student and for the reference each: a
-# good node's three runs take a few seconds each, so its grade grows by well under 30 s; a
-# slow node's second run is cut to the frames that fit.
-REPEAT_SECONDS = 12.0
+# good node's runs take a couple of seconds each, so its grade grows by well under 30 s; a
+# node near the lag threshold (about 9 s a run) still gets three runs; a slow node's second
+# run is cut to the frames that fit.
+REPEAT_SECONDS = 20.0
 
 
 RunOnce = Callable[[int | None, float | None], RunEvidence]
@@ -32,22 +36,40 @@ class Subject:
     first: RunEvidence
     run_once: RunOnce
     took: float
+    runs: int = MAX_RUNS  # most runs in all, the first included
 
 
-def first_run(run_once: RunOnce) -> Subject:
-    """Run the timing job once and keep what it took."""
+def first_run(run_once: RunOnce, runs: int = MAX_RUNS) -> Subject:
+    """Run the timing job once and keep what it took; ``runs`` is the most runs in all."""
     t0 = time.monotonic()
     ev = run_once(None, None)
-    return Subject(ev, run_once, time.monotonic() - t0)
+    return Subject(ev, run_once, time.monotonic() - t0, runs)
+
+
+def schedule(repeats: list[int]) -> list[int]:
+    """The order of the runs after the first: subject ``j`` runs ``repeats[j]`` more times,
+    its runs spread evenly among the others' (a subject with twice the runs runs twice
+    between two of another's), so each subject's least is taken over the same stretch of
+    the machine's states.
+
+    Args:
+        repeats: Per subject, how many more runs.
+
+    Returns:
+        Subject indices, one per run, in order.
+    """
+    slots = [((i + 0.5) / n, j) for j, n in enumerate(repeats) for i in range(n)]
+    return [j for _, j in sorted(slots)]
 
 
 def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT_SECONDS,
-                  runs: int = MAX_RUNS) -> None:
-    """Run each subject's timing frames up to ``runs`` times, taking turns, and keep each
+                  runs: int | None = None) -> None:
+    """Run each subject's timing frames up to its ``runs`` times, taking turns, and keep each
     frame's least charged cost.
 
-    The subjects (the student's node, then the reference) take turns run by run, so both see
-    the machine in the same states and the least of each is taken in like conditions. Every
+    The subjects (the student's node, then the reference) take turns, their runs spread
+    evenly (:func:`schedule`), so both see the machine in the same states and the least of
+    each is taken in like conditions. Every
     run is a fresh worker with a fresh node fed the same frames at the same simulated times,
     so a node that keeps state (a throttle, a frame counter) behaves as in its first run, and
     nothing a later run does reaches what is graded: the evidence stays the first run's, with
@@ -59,7 +81,7 @@ def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT
         name: The timing recording's name in the evidence.
         seconds: What the runs after the first may take on the clock, for each subject: a
             slow node's later runs are cut to the frames that fit.
-        runs: Most runs of each subject in all.
+        runs: Most runs of each subject in all (None: each subject's own ``runs``).
     """
     state = []
     for sub in subjects:
@@ -71,19 +93,21 @@ def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT
         frame_wall = float(np.median([f.seconds for f in rec.frames]))
         start = max(0.0, sub.took - sum(f.seconds for f in rec.frames))  # worker start, end
         state.append({"sub": sub, "rec": rec, "wall": frame_wall, "start": start, "spent": 0.0})
-    for _ in range(runs - 1):
-        for st in state:
-            rec, frame_wall = st["rec"], st["wall"]
-            room = seconds - st["spent"] - st["start"]
-            n = min(len(rec.frames), int(room // frame_wall) if frame_wall > 0 else len(rec.frames))
-            if n < 1:
-                continue
-            t1 = time.monotonic()
-            again = st["sub"].run_once(None if n >= len(rec.frames) else n,
-                                       max(1.0, seconds - st["spent"]))
-            st["spent"] += time.monotonic() - t1
-            rec.runs += 1
-            _add_costs(rec, again.recordings.get(name))
+    order = schedule([max(0, (sub_runs if runs is None else runs) - 1)
+                      for sub_runs in (st["sub"].runs for st in state)])
+    for j in order:
+        st = state[j]
+        rec, frame_wall = st["rec"], st["wall"]
+        room = seconds - st["spent"] - st["start"]
+        n = min(len(rec.frames), int(room // frame_wall) if frame_wall > 0 else len(rec.frames))
+        if n < 1:
+            continue
+        t1 = time.monotonic()
+        again = st["sub"].run_once(None if n >= len(rec.frames) else n,
+                                   max(1.0, seconds - st["spent"]))
+        st["spent"] += time.monotonic() - t1
+        rec.runs += 1
+        _add_costs(rec, again.recordings.get(name))
 
 
 def _add_costs(rec: RecordingRun, again: RecordingRun | None) -> None:

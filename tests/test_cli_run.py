@@ -44,7 +44,7 @@ def test_reference_scores_full_marks_plus_bonus(setup):
     ref, lag = doc["extra_data"]["reference"], next(t for t in doc["tests"] if "lag" in t["tags"])
     assert ref == {"timed": True, "why_not": None}
     assert lag["extra_data"]["details"]["reference_durations"]
-    assert "The reference, measured the same way" in lag["output"]
+    assert "Scaled: the reference, timed the same way" in lag["output"]
 
 
 # Two whole grades of one submission (about 80 s): slow, run in CI with -m slow.

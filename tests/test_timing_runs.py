@@ -87,3 +87,15 @@ def test_a_slow_nodes_later_runs_are_cut_to_what_fits(tmp_path):
     # Room for about two frames of 0.3 s after a worker's start in the repeat budget.
     repeat_timing([subject], "rec", seconds=start + 0.75, runs=2)
     assert fed[0] is None and fed[1] is not None and 1 <= fed[1] < 4
+
+
+def test_the_runs_of_subjects_with_more_repeats_are_spread_among_the_others():
+    from grader.timing_runs import schedule
+
+    # The reference (five more runs) between each of the node's three.
+    order = schedule([3, 5])
+    assert sorted(order) == [0, 0, 0, 1, 1, 1, 1, 1]
+    assert order[0] == 1 and order[-1] == 1
+    assert all(order[i:i + 3] != [0, 0, 0] for i in range(len(order)))
+    assert schedule([2, 2]) == [0, 1, 0, 1]
+    assert schedule([0, 2]) == [1, 1]

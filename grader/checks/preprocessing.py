@@ -632,21 +632,20 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     on_edge = edge is not None and verdict(edge) > res.score
     res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
-    runs = f"the least of {rec.runs} runs of each" if rec.runs > 1 else "one run of each"
+    runs = f"the least of {rec.runs} runs" if rec.runs > 1 else "one run"
     lines = [
-        f"Measured: the CPU time your callback used (all threads, never more than it took on "
-        f"the clock) and any time it waited by itself, not for a CPU; {runs} of the "
-        f"{len(durations)} full-resolution timing frames: a median {med * 1000:.0f} ms "
-        f"(max {max(durations) * 1000:.0f} ms).",
+        f"Measured: your callback's CPU time (all threads, at most its time on the clock) plus "
+        f"any wait of its own, not its waits for a CPU; {runs} of each of the "
+        f"{len(durations)} full-resolution timing frames: median {med * 1000:.0f} ms, max "
+        f"{max(durations) * 1000:.0f} ms.",
     ]
     if ref_median is not None:
         ref_runs = f"the least of {ref.runs} runs" if ref.runs > 1 else "one run"
         lines.append(
-            f"The reference, measured the same way ({ref_runs}), took a median "
-            f"{ref_median * 1000:.0f} ms on this machine against its budget of "
-            f"{nominal * 1000:.0f} ms, so your times were scaled by {1 / stretch:.2f}: your "
-            f"median is {med / ref_median:.1f}x the reference's, {med / stretch * 1000:.0f} ms "
-            "at its budget.")
+            f"Scaled: the reference, timed the same way between your runs ({ref_runs}), took "
+            f"{ref_median * 1000:.0f} ms here against its budget of {nominal * 1000:.0f} ms, so "
+            f"your times count {1 / stretch:.2f}x: median {med / stretch * 1000:.0f} ms, "
+            f"{med / ref_median:.1f} times the reference's.")
     else:
         lines.append("No reference timing here: the plain 0.5x budget is used.")
     lines.append(
