@@ -214,6 +214,8 @@ class RunEvidence:
     guards: list[GuardEvent] = field(default_factory=list)
     stdout_tail: str = ""
     wall_seconds: float = 0.0
+    # Seconds its worker waited between frames while another grade of a batch was timed.
+    held_seconds: float = 0.0
     restarts: int = 0
     stopped: StudentError | None = None  # whole-run limit hit
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import shutil
@@ -19,6 +20,7 @@ from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
+from grader.sandbox.hold import Hold
 from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
 from grader.timing_runs import (
     REFERENCE_RUNS,
@@ -370,6 +372,14 @@ class Pipeline:
         oom_kills = self.container.oom_kills()
         tasks = self._frame_tasks(timing_dir, include_recordings=False)
         timing_ev = None
+        # In a batch the other grades' workers wait between frames while this one is timed
+        # (grader.sandbox.hold): its CPU times are taken beside no other node's frames.
+        timing_turn = contextlib.ExitStack()
+        hold = Hold.from_env() if tasks else None
+        if hold is not None:
+            self.progress.step("timing", "waiting for the batch's other grades to hold")
+            waited = timing_turn.enter_context(hold.timing())
+            t0 += waited  # the wait for a turn is not the node's budget
         if tasks:
             self.progress.step("run", f"{self.located.graded_file} on the timing frames")
             # Capped, so a node too slow even for the timing frames leaves time for a sample.
@@ -385,6 +395,7 @@ class Pipeline:
         if timing_ev is not None and not (timing_ev.imported and timing_ev.constructed):
             # Import and construction would fail the same way again (and a hang twice).
             self.reference_skipped = "no processing to time"
+            timing_turn.close()
             self.evidence = _never_started(timing_ev, rec_tasks, probes)
             self._timed("student", t0)
             return
@@ -405,6 +416,7 @@ class Pipeline:
             if reference is not None:
                 self._timed("reference", t1)
             extra = time.monotonic() - t1
+        timing_turn.close()
         probe_ev = None
         if probes:
             self.progress.step("run", f"{self.located.graded_file}: its methods on test points")
@@ -460,6 +472,11 @@ class Pipeline:
         if probe_ev is not None:
             ev = _merge_probes(ev, probe_ev)
         self.evidence = _merge_timing(ev, timing_ev, self.timing_name)
+        if ev.held_seconds >= 1.0:
+            self.notes.append(
+                f"Side by side in a batch, this node waited {ev.held_seconds:.0f} s between "
+                "frames while other grades timed theirs; the wait is given back to its time "
+                "budget and is in no callback's time.")
         self.budget_cut = _budget_cut(ev, rec_tasks)
         if self.sampling is not None:
             self.sampling.cut = dict(self.budget_cut)

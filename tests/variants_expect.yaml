@@ -57,7 +57,7 @@ variants:
       decoder's CPU time to the NumPy reference's still moves that much: half or zero.
       Everything else is full.
     scores: {lag: [0, 0.5]}
-    output: {lag: [backlog grows, "x the reference's"]}
+    output: {lag: [backlog grows, "times the reference's"]}
   bug_read_points_lists:
     why: >
       As bug_struct_decode, decoding through read_points into a list of lists: about 20 times

@@ -30,6 +30,7 @@ from grader.batch.gradebook import (
 from grader.batch.state import Manifest, job_key, submission_sha256
 from grader.results import fault_results, write_results
 from grader.rubric import Rubric, RubricError, load_rubric, rubric_fingerprint
+from grader.sandbox.hold import HOLD_ENV
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 POLL = 0.2
@@ -75,6 +76,7 @@ class Job:
     started: float = 0.0
     log: Any = None
     private_cache: Path | None = None
+    held: float = 0.0  # seconds its worker waited for other grades' timing: not its time
 
 
 @dataclass
@@ -284,6 +286,10 @@ def _command(opts: BatchOptions, job: Job, frames: Path, forbid: list[Path]) -> 
     return cmd
 
 
+def _hold_dir(opts: BatchOptions) -> Path:
+    return opts.out.resolve() / ".batch" / "hold"
+
+
 def _start(opts: BatchOptions, job: Job, frames_root: Path, forbid: list[Path]) -> None:
     if job.out.exists():
         shutil.rmtree(job.out)  # a stale result must never pass for this run's
@@ -295,6 +301,9 @@ def _start(opts: BatchOptions, job: Job, frames_root: Path, forbid: list[Path]) 
         frames = job.private_cache
     job.log = (opts.out / ".batch" / "logs" / f"{job.sub.key}.log").open("wb")
     env = dict(os.environ)
+    if opts.jobs > 1:
+        # Side by side, each grade's timing has the batch's workers wait (grader.sandbox.hold).
+        env[HOLD_ENV] = str(_hold_dir(opts))
     job.started = time.monotonic()
     job.proc = subprocess.Popen(
         _command(opts, job, frames, forbid), stdin=subprocess.DEVNULL, stdout=job.log,
@@ -342,6 +351,8 @@ def run_batch(opts: BatchOptions) -> BatchResult:
     out = opts.out.resolve()
     opts.out = out
     (out / ".batch" / "logs").mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(_hold_dir(opts), ignore_errors=True)  # an earlier run's markers
+    _hold_dir(opts).mkdir(parents=True)
     roster = load_roster(opts.roster) if opts.roster else {}
     work = out / ".batch" / "inputs"
     subs = collect_submissions(opts.input, work, roster)
@@ -377,9 +388,12 @@ def run_batch(opts: BatchOptions) -> BatchResult:
                 _start(opts, job, frames_root, forbid)
                 running.append(job)
             progress.show([j.sub.key for j in running])
+            tick = time.monotonic()
             time.sleep(POLL)
             for job in list(running):
-                over = time.monotonic() - job.started > limit
+                if (_hold_dir(opts) / f"held-{job.proc.pid}").exists():
+                    job.held += time.monotonic() - tick
+                over = time.monotonic() - job.started - job.held > limit
                 if job.proc.poll() is None and not over:
                     continue
                 if job.proc.poll() is None:

@@ -9,6 +9,7 @@ import linecache
 import os
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +22,8 @@ from grader.sandbox.guards import Guards, Seeder, SimClock
 from grader.sandbox.protocol import MAX_LOGS_PER_FRAME, MAX_PUBLISHES_PER_FRAME, MAX_STR
 
 DEFAULT_TOPIC = "/oakd/points"
+HOLD_POLL = 0.05  # seconds between looks at hold.flag while held
+_sleep = time.sleep  # taken before student code can replace it
 MAX_TIMER_CALLS = 20  # per timer between two frames
 # Simulated seconds between the end of a task and each retry of a frame the node answered with
 # nothing: longer than any throttle a node would use at 0.5x, so a node that skipped the frame
@@ -109,6 +112,22 @@ class Driver:
             d1 = _run_delay()
         self.run_delay = d1 - d0 if d0 >= 0 and d1 >= 0 else -1.0
         return ok, value, exc, wall, cpu
+
+    def wait_hold(self) -> None:
+        """Wait, between two frames, while another grade of a batch is timed (the runner
+        says so in ``hold.flag``): its CPU times are then taken beside no frame of this one."""
+        fd = self.job.get("hold_fd")
+        if fd is None:
+            return
+        with self.g.harness():
+            try:
+                if os.pread(fd, 1, 0) != b"1":
+                    return
+                self.emit({"ev": "held"})
+                while os.pread(fd, 1, 0) == b"1":
+                    _sleep(HOLD_POLL)
+            except OSError:
+                return
 
     # -- errors ---------------------------------------------------------------------------
     def error(self, exc: BaseException) -> dict[str, Any]:
@@ -388,6 +407,7 @@ class Driver:
             note = (note + "; " if note else "") + "[grader] fresh node after a worker restart"
         silent: list[int] = []  # frames the callback returned from without publishing
         for i in range(start, len(frames)):
+            self.wait_hold()
             self.begin("frame", task=task["name"], index=i)
             head = heads[i]
             with self.g.harness():

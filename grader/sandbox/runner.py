@@ -38,6 +38,7 @@ from grader.recordings.cloud import decode_cloud
 from grader.recordings.model import CloudMessage, Field
 from grader.sandbox import SandboxError, engines
 from grader.sandbox.blocklist import widen
+from grader.sandbox.hold import Hold
 from grader.sandbox.protocol import (  # noqa: F401 - FrameTask, Limits re-exported
     HANG_FACTOR,
     MAX_ARRAY_BYTES,
@@ -207,6 +208,10 @@ class _Run:
         self.tails: list[str] = []
         self.limit = float(job.limits.callback_seconds)
         self.grace = max(3.0, 0.25 * self.limit)
+        # A batch's hold (grader.sandbox.hold): None outside a batch.
+        self.hold = Hold.from_env()
+        self.held_since: float | None = None
+        self.worker_held = False
 
     # -- setup ----------------------------------------------------------------------------
     def _prepare(self) -> None:
@@ -230,6 +235,9 @@ class _Run:
                 *self.job.read_only_binds]
         job = dataclasses.replace(self.job, forbidden_paths=widen(self.job.forbidden_paths, keep))
         (self.dir / "job.json").write_text(job_to_json(job, encoded, self.dir / "scratch"), "utf-8")
+        flag = self.dir / "hold.flag"
+        flag.write_bytes(b"0")
+        os.chmod(flag, 0o644)
 
     # -- the attempt loop -----------------------------------------------------------------
     def run(self) -> RunEvidence:
@@ -322,6 +330,8 @@ class _Run:
         reader = _LineReader(events)
         reason = None
         done_at = None
+        if self.hold is not None:
+            self.hold.working(True)
         try:
             while True:
                 for line in reader.lines():
@@ -330,12 +340,15 @@ class _Run:
                 if rc is not None:
                     break
                 now = time.monotonic()
+                held = self._hold_tick(now)
                 if self.done and done_at is None:
                     done_at = now
                 if done_at is not None and now - done_at > 5.0:
                     reason = "hung-exit"
                 elif self.running and now - self.running["t"] > self.limit + self.grace:
                     reason = "timeout"
+                elif held:
+                    pass  # waiting between frames for another grade's timing: not its time
                 elif now > self.deadline:
                     reason = "submission"
                 elif self._task_overrun(now):
@@ -346,6 +359,9 @@ class _Run:
                 time.sleep(POLL)
             rc = proc.wait()
         finally:
+            self._hold_tick(time.monotonic(), end=True)
+            if self.hold is not None:
+                self.hold.working(False)
             if proc.poll() is None:
                 self._kill(proc, dump=False)
                 proc.wait()
@@ -362,6 +378,36 @@ class _Run:
             events.rename(self.out / f"events.{attempt}.jsonl")
         self.tails.append(tail.text())
         self.death = (reason, rc)
+
+    def _hold_tick(self, now: float, end: bool = False) -> bool:
+        """Hold the worker between frames while another grade of the batch is timed, and give
+        back the time held to this job's budgets; whether the worker waits held now."""
+        if self.hold is None:
+            return False
+        want = not end and self.hold.requested()
+        if want and self.held_since is None:
+            (self.dir / "hold.flag").write_bytes(b"1")
+            self.held_since = now
+        elif not want and self.held_since is not None:
+            (self.dir / "hold.flag").write_bytes(b"0")
+            if self.worker_held:
+                waited = now - self.held_since
+                self.deadline += waited
+                self.start += waited
+                self.ev.held_seconds += waited
+            self.held_since = None
+            self.worker_held = False
+            self.hold.held(False)
+        return self.worker_held and self.running is None
+
+    def _on_held(self, ev: dict[str, Any], attempt: int) -> None:
+        if self.held_since is None:
+            return  # a stale flag read: released already
+        # Said between frames (after the last frame's event): a "held" from inside a callback
+        # leaves ``running`` set, and its limits stand.
+        self.worker_held = True
+        self.held_since = time.monotonic()  # from here it waits: the time given back
+        self.hold.held(True)
 
     def _kill(self, proc: subprocess.Popen, dump: bool) -> None:
         try:

@@ -95,6 +95,12 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
 
     out = jobdir / "out"
     scratch = Path(job["scratch"])
+    try:
+        # Opened before the view changes: the runner writes 1 here while another grade of a
+        # batch is timed, and the driver waits before its next frame.
+        job["hold_fd"] = os.open(jobdir / "hold.flag", os.O_RDONLY)
+    except OSError:
+        job["hold_fd"] = None
     fh = open(out / f"fault.{attempt}.txt", "w")  # noqa: SIM115 - lives as long as the process
     faulthandler.enable(file=fh, all_threads=True)
     faulthandler.register(signal.SIGUSR1, file=fh, all_threads=True, chain=False)
