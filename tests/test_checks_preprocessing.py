@@ -124,7 +124,7 @@ def test_lag_calibrates_on_a_slow_machine():
     )
     res = check_lag(ctx, {})
     assert res.details["stretch"] == pytest.approx(3.0)
-    assert res.score == 1.0 and "scaled by 0.33" in res.output
+    assert res.score == 1.0 and "your times count 0.33x" in res.output
 
 
 def test_lag_verdict_rests_on_the_cost_relative_to_the_reference():
