@@ -76,7 +76,7 @@ class Job:
     started: float = 0.0
     log: Any = None
     private_cache: Path | None = None
-    held: float = 0.0  # seconds its worker waited for other grades' timing: not its time
+    held: float = 0.0  # seconds it waited for other grades' timing: not its own time
 
 
 @dataclass
@@ -391,7 +391,8 @@ def run_batch(opts: BatchOptions) -> BatchResult:
             tick = time.monotonic()
             time.sleep(POLL)
             for job in list(running):
-                if (_hold_dir(opts) / f"held-{job.proc.pid}").exists():
+                if any((_hold_dir(opts) / f"{what}-{job.proc.pid}").exists()
+                       for what in ("held", "turn")):
                     job.held += time.monotonic() - tick
                 over = time.monotonic() - job.started - job.held > limit
                 if job.proc.poll() is None and not over:

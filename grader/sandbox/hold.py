@@ -23,7 +23,7 @@ class Hold:
     sandbox runner sees it (:meth:`requested`), tells its worker to wait before its next frame
     and, once it waits, leaves ``held-PID`` (:meth:`held`). A runner whose worker is feeding
     frames leaves ``worker-PID`` (:meth:`working`), so the timing grade knows whom to wait
-    for. Timing phases take turns on ``timing.lock``. Markers of a grade that died (a batch
+    for. Timing phases take turns on ``timing.lock`` (``turn-PID`` while waiting for it). Markers of a grade that died (a batch
     kills one past its time) are ignored by its PID.
 
     Args:
@@ -85,7 +85,11 @@ class Hold:
         """
         t0 = time.monotonic()
         with open(self.dir / "timing.lock", "a") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
+            self._mark("turn", True)  # waiting for the turn: not this grade's own time either
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+            finally:
+                self._mark("turn", False)
             self._mark("timing", True)
             try:
                 end = time.monotonic() + settle
