@@ -103,7 +103,7 @@ class FrameRun:
     # the same cloud fed again after a long pause (it skipped this one to keep up).
     answered_later: bool = False
     # The charged seconds of this frame in each timing run (the first is this one's): the
-    # least is its cost. Empty outside the timing frames.
+    # median is its cost. Empty outside the timing frames.
     costs: list[float] = field(default_factory=list)
 
     def clouds_on(self, topic: str) -> list[PublishedCloud]:
@@ -136,8 +136,17 @@ class FrameRun:
         return on_cpu + self.waited
     @property
     def cost(self) -> float:
-        """The frame's cost: the least charged seconds over the timing runs."""
-        return min(self.costs) if self.costs else self.charged
+        """The frame's cost: the median charged seconds over the timing runs.
+
+        The median, not the least: on a shared virtual machine a short callback (the
+        reference's 0.2 s) now and then runs in a fast spell whole, a long one (a node's 1.5 s)
+        never does, so the least of more runs favours the short one; under a 0.5-vCPU quota
+        six reference runs' least moved a node's scaled cost 25% where three moved it 12%
+        (``bench/timing_stability.py``). The median of each is what a run typically costs.
+        """
+        if not self.costs:
+            return self.charged
+        return float(np.median(self.costs))
 
     @property
     def waited(self) -> float:
@@ -159,7 +168,7 @@ class RecordingRun:
     # Positions not run because the time budget ran out (a frame cut mid-callback too): the
     # grader's sample was too big, so they are not judged rather than charged.
     cut: list[int] = field(default_factory=list)
-    runs: int = 1  # times the frames were run (the timing frames: each cost the least of them)
+    runs: int = 1  # times the frames were run (the timing frames: each cost the median of them)
 
 
 @dataclass

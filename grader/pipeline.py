@@ -401,7 +401,7 @@ class Pipeline:
             return
         extra = 0.0  # the grader's own time in here: not the node's budget
         if timing_ev is not None:
-            # The reference's timing runs take turns with the student's, so the least of each
+            # The reference's timing runs take turns with the student's, so the median of each
             # is taken with the machine in the same states; both are measured before the rest.
             # Those runs (the student's after its first, and the reference's) are the grader's
             # measurement, as the reference's timing always was: not out of the node's budget.
@@ -410,7 +410,7 @@ class Pipeline:
             reference = self.run_reference(timing_dir, timing_ev)
             if reference is not None:
                 subjects.append(reference)
-            self.progress.step("timing", "the timing frames again: each frame's least cost")
+            self.progress.step("timing", "the timing frames again: each frame's median cost")
             repeat_timing(subjects, self.timing_name or "",
                           seconds=min(REPEAT_SECONDS, TIMING_SHARE * limits.submission_seconds))
             if reference is not None:
@@ -428,7 +428,7 @@ class Pipeline:
             probe_ev = run_job(self._job([], probes, capped), progress=self.progress.frame)
         left = limits.submission_seconds - (time.monotonic() - t0 - extra)
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
-        # The same measure as the lag check's (CPU time, the least of the timing runs), so
+        # The same measure as the lag check's (CPU time, the median of the timing runs), so
         # the frames judged do not move with the machine's load.
         per_frame = timing_speed(timing_rec)
         if per_frame is not None:

@@ -111,7 +111,7 @@ class SamplePlan:
 def timing_speed(rec: Any) -> float | None:
     """The node's seconds a frame that sampling is planned on: the median over the timing
     frames of each frame's cost, the lag check's own measure (the CPU time of the callback,
-    at most its wall time, the least of the timing runs), so the frames judged do not move
+    at most its wall time, the median of the timing runs), so the frames judged do not move
     with the machine's load. The plan's other input, the seconds the recordings may take, is
     the caller's (on the clock).
 

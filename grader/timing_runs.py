@@ -1,4 +1,4 @@
-"""The timing frames run more than once, each run a fresh worker, keeping each frame's least cost."""
+"""The timing frames run more than once, each run a fresh worker, keeping each frame's median cost."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from grader.evidence import RecordingRun, RunEvidence
 
 MAX_RUNS = 4  # timing runs of a node: the first and up to three more
 # The reference's: it is the yardstick every cost is divided by, and cheap (a second or two
-# a run), so its least is taken over more runs than a node's; a fresh worker each.
+# a run), so its median is taken over more runs than a node's; a fresh worker each.
 REFERENCE_RUNS = 6
 # Seconds the runs after the first may take, for the student and for the reference each: a
 # good node's runs take a couple of seconds each, so its grade grows by well under 30 s; a
@@ -49,7 +49,7 @@ def first_run(run_once: RunOnce, runs: int = MAX_RUNS) -> Subject:
 def schedule(repeats: list[int]) -> list[int]:
     """The order of the runs after the first: subject ``j`` runs ``repeats[j]`` more times,
     its runs spread evenly among the others' (a subject with twice the runs runs twice
-    between two of another's), so each subject's least is taken over the same stretch of
+    between two of another's), so each subject's median is taken over the same stretch of
     the machine's states.
 
     Args:
@@ -65,10 +65,10 @@ def schedule(repeats: list[int]) -> list[int]:
 def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT_SECONDS,
                   runs: int | None = None) -> None:
     """Run each subject's timing frames up to its ``runs`` times, taking turns, and keep each
-    frame's least charged cost.
+    frame's median charged cost (:attr:`FrameRun.cost`).
 
     The subjects (the student's node, then the reference) take turns, their runs spread
-    evenly (:func:`schedule`), so both see the machine in the same states and the least of
+    evenly (:func:`schedule`), so both see the machine in the same states and the median of
     each is taken in like conditions. Every
     run is a fresh worker with a fresh node fed the same frames at the same simulated times,
     so a node that keeps state (a throttle, a frame counter) behaves as in its first run, and
@@ -123,13 +123,12 @@ def _add_costs(rec: RecordingRun, again: RecordingRun | None) -> None:
 
 def spread(rec: RecordingRun | None) -> float:
     """The measurement's own relative spread: over the frames timed more than once, the median
-    of how far the second least of their charged seconds is above the least (the least is
-    what is kept, and this is how sure of it the runs are); 0 when no frame was timed twice."""
+    of how far apart their runs' charged seconds lie, over their median (the median is what
+    is kept, and this is how sure of it the runs are); 0 when no frame was timed twice."""
     if rec is None:
         return 0.0
     out = []
     for f in rec.frames:
-        c = sorted(f.costs)
-        if len(c) > 1 and c[0] > 0:
-            out.append((c[1] - c[0]) / c[0])
+        if len(f.costs) > 1 and f.cost > 0:
+            out.append((max(f.costs) - min(f.costs)) / f.cost)
     return float(np.median(out)) if out else 0.0

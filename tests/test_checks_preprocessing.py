@@ -170,11 +170,16 @@ def test_lag_charges_threads_no_more_than_the_clock():
     assert res.details["durations"] == [0.5] * 8 and res.score == 1.0
 
 
-def test_lag_keeps_the_least_of_the_runs():
+def test_lag_keeps_the_median_of_the_runs():
+    # One run slowed by the machine does not cost the point; one lucky run does not earn it.
     ctx = _set(_timing_ctx(1.6), costs=[1.6, 0.3, 0.35])
     ctx.run.recordings["timing:x"].runs = 3
     res = check_lag(ctx, {})
-    assert res.score == 1.0 and "the least of 3 runs" in res.output
+    assert res.score == 1.0 and "the median of 3 runs" in res.output
+    assert res.details["durations"] == [0.35] * 8
+    lucky = _set(_timing_ctx(1.6), costs=[1.6, 1.5, 0.3])
+    lucky.run.recordings["timing:x"].runs = 3
+    assert check_lag(lucky, {}).details["durations"] == [1.5] * 8
 
 
 def test_lag_on_the_edge_gives_the_higher_verdict():
@@ -185,7 +190,7 @@ def test_lag_on_the_edge_gives_the_higher_verdict():
     res = check_lag(_set(_timing_ctx(1.05), costs=[1.05, 1.0815]), {})
     assert res.score == 1.0 and "On the edge" in res.output, res.output
     assert res.details["seconds"]["on_edge"] is True
-    assert res.details["seconds"]["spread"] == pytest.approx(0.03)
+    assert res.details["seconds"]["spread"] == pytest.approx(0.03, abs=0.001)
     assert "its runs in this one disagree by 3%" in res.output
     # The band does not move with how much the runs disagree: where it starts is fixed.
     assert check_lag(_set(_timing_ctx(1.1), costs=[1.1, 1.8]), {}).score == 0.5

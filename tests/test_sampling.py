@@ -194,8 +194,8 @@ def test_the_plan_rests_on_the_cpu_measure_not_the_load() -> None:
     assert idle == quota == pytest.approx(5.1)
     totals = {"a": 10, "b": 4}
     assert plan_sample(idle, totals, {}, 40.0).frames == plan_sample(quota, totals, {}, 40.0).frames
-    # The least of the timing runs is the frame's cost; threads are charged at most the clock.
-    fast = RecordingRun("timing", [FrameRun(0, 0, True, 9.0, 0.5, costs=[0.5, 0.4]),
+    # The median of the timing runs is the frame's cost; threads are charged at most the clock.
+    fast = RecordingRun("timing", [FrameRun(0, 0, True, 9.0, 0.5, costs=[0.5, 0.4, 0.9]),
                                    FrameRun(1, 0, True, 0.3, 1.2)], 2)
-    assert timing_speed(fast) == pytest.approx((0.4 + 0.3) / 2)
+    assert timing_speed(fast) == pytest.approx((0.5 + 0.3) / 2)
     assert timing_speed(None) is None and timing_speed(RecordingRun("t", [], 2)) is None

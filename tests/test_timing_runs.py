@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 from sandbox_helpers import make_job
 
@@ -68,7 +69,7 @@ def test_repeated_timing_runs_keep_the_first_runs_evidence(tmp_path):
     repeat_timing([subject], "rec", seconds=60.0, runs=3)
     assert rec.runs == 3 and _answered(rec) == before
     for f in rec.frames:
-        assert len(f.costs) == 3 and f.cost == min(f.costs) and f.costs[0] == f.charged
+        assert len(f.costs) == 3 and f.cost == pytest.approx(float(np.median(f.costs))) and f.costs[0] == f.charged
     assert spread(rec) >= 0.0
 
 

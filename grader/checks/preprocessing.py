@@ -517,7 +517,7 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 # -- lag at 0.5x -----------------------------------------------------------------------------
 
 
-# The lag measurement's own spread: how far a node's least-of-runs cost over the reference's
+# The lag measurement's own spread: how far a node's median-of-runs cost over the reference's
 # moves between grades of it on a loaded, a quota'd and an idle machine (bench/timing_stability.py).
 # A verdict that costs this much less would raise is given the higher one ("on the edge").
 EDGE = 0.05
@@ -548,7 +548,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
 
     A frame's cost is the CPU time the worker used in its callback (every thread, never more
     than the callback took on the clock) plus what it waited by its own doing (a sleep, I/O),
-    not the wait for a CPU; the least of the timing runs. The reference's,
+    not the wait for a CPU; the median of the timing runs. The reference's,
     measured the same way on the same frames in turns with the node's, calibrates the
     machine: the node's costs are scaled by the reference's budgeted median over its measured
     one (slower machines stretch the budget, faster ones shrink it), so the verdict rests on
@@ -632,7 +632,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     on_edge = edge is not None and verdict(edge) > res.score
     res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
-    runs = f"the least of {rec.runs} runs" if rec.runs > 1 else "one run"
+    runs = f"the median of {rec.runs} runs" if rec.runs > 1 else "one run"
     lines = [
         f"Measured: your callback's CPU time (all threads, at most its time on the clock) plus "
         f"any wait of its own, not its waits for a CPU; {runs} of each of the "
@@ -640,7 +640,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         f"{max(durations) * 1000:.0f} ms.",
     ]
     if ref_median is not None:
-        ref_runs = f"the least of {ref.runs} runs" if ref.runs > 1 else "one run"
+        ref_runs = f"the median of {ref.runs} runs" if ref.runs > 1 else "one run"
         lines.append(
             f"Scaled: the reference, timed the same way between your runs ({ref_runs}), took "
             f"{ref_median * 1000:.0f} ms here against its budget of {nominal * 1000:.0f} ms, so "
