@@ -48,14 +48,14 @@ variants:
     output: {markers: ["0.7071"]}
   bug_struct_decode:
     why: >
-      struct.unpack per point and field: about 2 s of CPU per full-resolution frame (some 5 s
-      on the clock of a loaded machine), 12.7 to 14.3 times the reference's in the grades
-      measured on a shared 2-vCPU machine: 1.9 to 2.15 s at the reference's budgeted 150 ms,
-      astride the half threshold (playback at one cloud a second answers half of them up to
-      2.01 s; within 5% of it the higher verdict is given). No longer the machine's load
-      (wall time, the reference timed at another moment), but the ratio of a pure-Python
-      decoder's CPU time to the NumPy reference's still moves that much: half or zero.
-      Everything else is full.
+      struct.unpack per point and field: about 2.6 to 3 s of CPU per full-resolution frame on
+      this stop's shared 2-vCPU machine, 13.3 to 15.4 times the reference's (the median of
+      each's timing runs; bench/timing_stability.py, idle, busy and quota): 1.99 to 2.32 s at
+      the reference's budgeted 150 ms, astride the half threshold (playback at one cloud a
+      second answers half of them up to 2.01 s; within 5% of it the higher verdict is given).
+      Not the machine's load (wall time, the reference timed at another moment), but the ratio
+      of a pure-Python decoder's CPU time to the NumPy reference's moves that much between
+      conditions: half or zero. Everything else is full.
     scores: {lag: [0, 0.5]}
     output: {lag: [backlog grows, "times the reference's"]}
   bug_read_points_lists:
