@@ -49,8 +49,8 @@ variants:
   bug_struct_decode:
     why: >
       struct.unpack per point and field: about 2.6 to 3 s of CPU per full-resolution frame on
-      this stop's shared 2-vCPU machine, 13.3 to 15.4 times the reference's (the median of
-      each's timing runs; bench/timing_stability.py, idle, busy and quota): 1.99 to 2.32 s at
+      this stop's shared 2-vCPU machine, 13.3 to 15.9 times the reference's (the median of
+      each's timing runs; bench/timing_stability.py, idle, busy and quota): 1.99 to 2.38 s at
       the reference's budgeted 150 ms, astride the half threshold (playback at one cloud a
       second answers half of them up to 2.01 s; within 5% of it the higher verdict is given).
       Not the machine's load (wall time, the reference timed at another moment), but the ratio
