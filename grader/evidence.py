@@ -141,8 +141,9 @@ class FrameRun:
         The median, not the least: on a shared virtual machine a short callback (the
         reference's 0.2 s) now and then runs in a fast spell whole, a long one (a node's 1.5 s)
         never does, so the least of more runs favours the short one; under a 0.5-vCPU quota
-        six reference runs' least moved a node's scaled cost 25% where three moved it 12%
-        (``bench/timing_stability.py``). The median of each is what a run typically costs.
+        six reference runs' least put a node's scaled cost 29% above idle, three 11%, the
+        median of six 3% below (``bench/timing_stability.py``). The median of each is what a
+        run typically costs.
         """
         if not self.costs:
             return self.charged
