@@ -192,5 +192,11 @@ def test_killed_grader_leaves_no_worker(sandbox):
     finally:
         proc.kill()
         proc.wait()
-    time.sleep(2.0)
-    assert H.processes_mentioning(str(tmp)) == []
+    # Gone within a second or two (the worker's watch looks twice a second); one left after
+    # 10 s is left for good.
+    t_kill = time.monotonic()
+    left = H.processes_mentioning(str(tmp))
+    while left and time.monotonic() - t_kill < 10.0:
+        time.sleep(0.2)
+        left = H.processes_mentioning(str(tmp))
+    assert left == [], left

@@ -35,6 +35,13 @@ def _fallback(v: Any) -> Any:
 def main(argv: list[str] | None = None) -> None:
     """Run one worker attempt; never returns (leaves with ``os._exit``)."""
     argv = sys.argv[1:] if argv is None else argv
+    # The runner's pid first, and the kernel asked to kill this process when it ends, before
+    # the imports: a runner killed while the worker was still importing (a second or more on a
+    # loaded machine) left a worker running with the init process as its parent.
+    _STATE["runner_pid"] = os.getppid()
+    from grader.sandbox import limits
+
+    limits.die_with_parent(_STATE["runner_pid"])
     jobdir = Path(argv[0]).resolve()
     real_exit = os._exit
     events = _Events(jobdir / "out" / "events.jsonl")
@@ -59,6 +66,27 @@ def main(argv: list[str] | None = None) -> None:
 
 
 _STATE: dict[str, Any] = {}
+
+
+def _watch_runner(every: float = 0.5) -> None:
+    """Leave when the runner is gone, seen as the read end of our stdout pipe closing.
+
+    The kernel's parent-death signal is the first line; this covers the windows it leaves
+    (a fork into the PID namespace, a change of uid, both before it is asked for again), in
+    which a runner killed mid-start left a worker running on its own.
+    """
+    import select
+    import threading
+
+    def watch() -> None:
+        poller = select.poll()
+        poller.register(1, select.POLLERR | select.POLLHUP)
+        while True:
+            for _, mask in poller.poll(every * 1000):
+                if mask & (select.POLLERR | select.POLLHUP):
+                    os._exit(0)
+
+    threading.Thread(target=watch, name="grader-runner-watch", daemon=True).start()
 
 
 def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int,
@@ -119,7 +147,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                   and p.name not in own]
     except OSError:
         others = []
-    runner_pid = os.getppid()  # the runner, unless it has died already
+    runner_pid = _STATE.get("runner_pid") or os.getppid()  # read first thing in main()
     view: list[str] | None = None
     # Before any uid change: a process that dropped to nobody can no longer write its own /proc.
     why = limits.prefer_oom_kill()
@@ -159,6 +187,7 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     why = limits.die_with_parent(runner_pid)
     if why:
         notes.append(("processes", f"the worker does not die with the grader: {why}"))
+    _watch_runner()
     notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
     if real_ros:
         # Inside the namespaces, as nobody, before the guards: DDS opens its sockets here.
