@@ -91,3 +91,16 @@ def test_markers_of_a_grade_that_died_are_ignored(tmp_path):
     # Its own marker is not a request to itself.
     (tmp_path / f"timing-{hold.pid}").touch()
     assert not hold.requested()
+
+
+def test_the_batch_sees_which_grades_wait_on_anothers_timing(tmp_path, other_grade):
+    from grader.sandbox.hold import waiting
+
+    assert not waiting(tmp_path, other_grade)
+    (tmp_path / f"worker-{other_grade}").touch()
+    assert not waiting(tmp_path, other_grade)  # feeding frames is its own time
+    (tmp_path / f"held-{other_grade}").touch()
+    assert waiting(tmp_path, other_grade)
+    (tmp_path / f"held-{other_grade}").unlink()
+    (tmp_path / f"turn-{other_grade}").touch()
+    assert waiting(tmp_path, other_grade)

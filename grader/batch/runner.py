@@ -30,7 +30,7 @@ from grader.batch.gradebook import (
 from grader.batch.state import Manifest, job_key, submission_sha256
 from grader.results import fault_results, write_results
 from grader.rubric import Rubric, RubricError, load_rubric, rubric_fingerprint
-from grader.sandbox.hold import HOLD_ENV
+from grader.sandbox.hold import HOLD_ENV, waiting
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT = 0, 2, 3
 POLL = 0.2
@@ -381,6 +381,7 @@ def run_batch(opts: BatchOptions) -> BatchResult:
     forbid = [opts.input.resolve(), work, out]
     progress = _Progress(opts.stream, len(jobs))
     pending, running = list(jobs), []
+    hold_dir = _hold_dir(opts)
     try:
         while pending or running:
             while pending and len(running) < max(1, opts.jobs):
@@ -391,8 +392,7 @@ def run_batch(opts: BatchOptions) -> BatchResult:
             tick = time.monotonic()
             time.sleep(POLL)
             for job in list(running):
-                if any((_hold_dir(opts) / f"{what}-{job.proc.pid}").exists()
-                       for what in ("held", "turn")):
+                if waiting(hold_dir, job.proc.pid):
                     job.held += time.monotonic() - tick
                 over = time.monotonic() - job.started - job.held > limit
                 if job.proc.poll() is None and not over:

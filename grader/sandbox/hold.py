@@ -23,8 +23,9 @@ class Hold:
     sandbox runner sees it (:meth:`requested`), tells its worker to wait before its next frame
     and, once it waits, leaves ``held-PID`` (:meth:`held`). A runner whose worker is feeding
     frames leaves ``worker-PID`` (:meth:`working`), so the timing grade knows whom to wait
-    for. Timing phases take turns on ``timing.lock`` (``turn-PID`` while waiting for it). Markers of a grade that died (a batch
-    kills one past its time) are ignored by its PID.
+    for. Timing phases take turns on ``timing.lock`` (``turn-PID`` while waiting for it).
+    Markers of a grade that died (a batch kills one past its time) are ignored by its PID;
+    :func:`waiting` tells the batch which of its grades wait on another's timing.
 
     Args:
         directory: The batch's hold folder (it exists).
@@ -52,7 +53,7 @@ class Hold:
         return out
 
     def _mark(self, prefix: str, on: bool) -> None:
-        p = self.dir / f"{prefix}-{self.pid}"
+        p = _marker(self.dir, prefix, self.pid)
         try:
             if on:
                 p.touch()
@@ -99,6 +100,21 @@ class Hold:
             finally:
                 self._mark("timing", False)
                 fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def waiting(directory: Path, pid: int) -> bool:
+    """Whether grade ``pid`` waits on another grade's timing now (its worker held, or its
+    own timing waiting for the turn): time that is not its own.
+
+    Args:
+        directory: The batch's hold folder.
+        pid: The grade's process.
+    """
+    return any(_marker(Path(directory), what, pid).exists() for what in ("held", "turn"))
+
+
+def _marker(directory: Path, prefix: str, pid: int) -> Path:
+    return directory / f"{prefix}-{pid}"
 
 
 def _alive(pid: int) -> bool:

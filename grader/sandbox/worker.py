@@ -38,10 +38,10 @@ def main(argv: list[str] | None = None) -> None:
     # The runner's pid first, and the kernel asked to kill this process when it ends, before
     # the imports: a runner killed while the worker was still importing (a second or more on a
     # loaded machine) left a worker running with the init process as its parent.
-    _STATE["runner_pid"] = os.getppid()
+    runner_pid = os.getppid()
     from grader.sandbox import limits
 
-    limits.die_with_parent(_STATE["runner_pid"])
+    limits.die_with_parent(runner_pid)
     jobdir = Path(argv[0]).resolve()
     real_exit = os._exit
     events = _Events(jobdir / "out" / "events.jsonl")
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
         resume_path = jobdir / "resume.json"
         resume = json.loads(resume_path.read_text("utf-8")) if resume_path.exists() else {}
         attempt = int(resume.get("attempt", 0))
-        _run(job, jobdir, resume, attempt, events, lambda: None)
+        _run(job, jobdir, resume, attempt, events, runner_pid)
         student_ran = True
     except BaseException as exc:  # noqa: BLE001 - report, then leave
         try:
@@ -90,7 +90,7 @@ def _watch_runner(every: float = 0.5) -> None:
 
 
 def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int,
-         events: _Events, _unused: Any) -> None:
+         events: _Events, runner_pid: int) -> None:
     # Our own imports first: everything the worker needs is loaded before the guards go up.
     import ctypes  # noqa: F401 - loaded now so the student's import needs no dlopen
     import random  # noqa: F401
@@ -147,7 +147,6 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                   and p.name not in own]
     except OSError:
         others = []
-    runner_pid = _STATE.get("runner_pid") or os.getppid()  # read first thing in main()
     view: list[str] | None = None
     # Before any uid change: a process that dropped to nobody can no longer write its own /proc.
     why = limits.prefer_oom_kill()
