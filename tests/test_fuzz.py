@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from grader.intake import IntakeError, IntakeLimits, open_submission
@@ -112,6 +112,9 @@ def test_random_zips(data):
 
 @FUZZ
 @given(ZIPS, EDITS, CUTS)
+# Found by CI: a zip holding only a zip whose local header is damaged escaped as BadZipFile.
+@example(data=_zip([("x.zip", b"import rclpy\nclass N: pass\n", 0, zipfile.ZIP_STORED)]),
+         edits=[(0, 0)], cut=None)
 def test_mutated_zips(data, edits, cut):
     _intake(_mutate(data, edits, cut))
 

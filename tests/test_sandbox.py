@@ -80,7 +80,11 @@ def test_infinite_loop_times_out_in_process(tmp_path):
     ev = _misbehave(tmp_path, "loop", limits=Limits(callback_seconds=1))
     frames = ev.recordings["rec"].frames
     assert [f.ok for f in frames] == [True, False, True, True]
-    assert frames[1].error.kind == "timeout" and frames[1].error.file == "node.py"
+    err = frames[1].error
+    assert err.kind == "timeout" and err.file == "node.py"
+    # The loop, not the line the alarm happened to stop it on: a regrade names the same line.
+    assert err.text == "while True:" and "inside the loop that starts here" in err.message
+    assert err.traceback[-1]["line"] == err.line
     assert ev.restarts == 0 and time.monotonic() - t0 < 15
 
 
@@ -93,10 +97,20 @@ def test_stubborn_loop_is_killed_and_the_rest_runs(tmp_path):
     err = frames[1].error
     assert err.kind == "timeout" and "killed" in err.message
     assert err.file == "node.py" and err.line is not None  # from the faulthandler dump
+    assert err.text == "while True:" and "inside the loop that starts here" in err.message
     assert ev.restarts == 1
     assert _seen(frames[2]) == ["frame 0"]  # a fresh node after the restart
     assert any("restart" in line for line in frames[2].logs)
     assert time.monotonic() - t0 < 20
+
+
+def test_alarm_blocked_by_the_student_is_not_taken_by_a_grader_thread(tmp_path):
+    # A signal meant for the process goes to any thread that does not block it: the worker's
+    # own threads block them all, so a loop behind a blocked alarm is killed as before.
+    ev = _misbehave(tmp_path, "masked_loop", limits=Limits(callback_seconds=1))
+    frames = ev.recordings["rec"].frames
+    assert [f.ok for f in frames] == [True, False, True, True]
+    assert "killed" in frames[1].error.message and ev.restarts == 1
 
 
 def test_os_exit_in_callback(tmp_path):

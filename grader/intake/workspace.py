@@ -274,13 +274,16 @@ def _copy_entry(e: Entry, root: Path, limits: IntakeLimits, total: int) -> int:
                 out.write(chunk)
     except IntakeError:
         raise
-    except (zipfile.BadZipFile, EOFError) as exc:
-        raise IntakeError(f"entry {e.name!r} cannot be read (the zip is damaged): {exc}") from exc
-    except (OSError, ValueError) as exc:
-        raise IntakeError(f"entry {e.name!r} cannot be read: {exc}") from exc
-    except Exception as exc:  # zlib.error, lzma errors, NotImplementedError of zipfile
-        raise IntakeError(f"entry {e.name!r} cannot be read: {exc}") from exc
+    except Exception as exc:
+        raise _unreadable(e.name, exc) from exc
     return total
+
+
+def _unreadable(name: str, exc: Exception) -> IntakeError:
+    """Name an entry that failed while its bytes were read (zlib, lzma, zipfile or OS errors)."""
+    if isinstance(exc, (zipfile.BadZipFile, EOFError)):
+        return IntakeError(f"entry {name!r} cannot be read (the zip is damaged): {exc}")
+    return IntakeError(f"entry {name!r} cannot be read: {exc}")
 
 
 def folder_entries(
@@ -363,15 +366,20 @@ def _unpack_zip(
     def inner(entry: Entry) -> list[str]:
         tmp.mkdir(exist_ok=True)
         inner_path = tmp / "inner.zip"
-        with open(inner_path, "wb") as out, entry.open() as src:
-            # The inner zip's bytes count against the total cap like any kept file.
-            copied = 0
-            for chunk in iter(lambda: src.read(CHUNK), b""):
-                copied += len(chunk)
-                if copied > limits.max_total_bytes:
-                    raise IntakeError(f"the nested zip {entry.name!r} is larger than "
-                                      f"{limits.max_total_bytes / MB:.0f} MB")
-                out.write(chunk)
+        try:
+            with open(inner_path, "wb") as out, entry.open() as src:
+                # The inner zip's bytes count against the total cap like any kept file.
+                copied = 0
+                for chunk in iter(lambda: src.read(CHUNK), b""):
+                    copied += len(chunk)
+                    if copied > limits.max_total_bytes:
+                        raise IntakeError(f"the nested zip {entry.name!r} is larger than "
+                                          f"{limits.max_total_bytes / MB:.0f} MB")
+                    out.write(chunk)
+        except IntakeError:
+            raise
+        except Exception as exc:
+            raise _unreadable(entry.name, exc) from exc
         notes.append(f"unwrapped nested zip {entry.name}")
         with zip_entries(inner_path, limits, entry.name) as entries:
             return materialize(entries, root, limits, notes, skipped)

@@ -451,17 +451,24 @@ class _Run:
                 ec = self.exit_call
                 err.message = f"os._exit({ec.get('code')}) ended the process"
                 where = (ec.get("file"), ec.get("line")) if ec.get("file") else where
-        if where and where[0] and reason in ("timeout", "submission"):
-            # Where a hang is interrupted inside a loop is a matter of timing; the loop that
-            # never ends is not, so a regrade names the same line.
-            header = self._loop_header(where[0], where[1])
-            if header is not None:
-                where = (where[0], header)
-                err.message += " inside the loop that starts here"
         if where and where[0]:
             err.file, err.line = where[0], where[1]
             err.text = self._source(where[0], where[1])
+            if reason in ("timeout", "submission"):
+                self._at_loop(err)
         return err
+
+    def _at_loop(self, err: StudentError) -> None:
+        """Name the loop a hang was stopped in, not the line inside it: where a hang is
+        interrupted is a matter of timing, the loop that never ends is not, so a regrade names
+        the same line."""
+        header = self._loop_header(err.file, err.line) if err.file else None
+        if header is None:
+            return
+        err.line, err.text = header, self._source(err.file, header)
+        err.message += " inside the loop that starts here"
+        if err.traceback:
+            err.traceback[-1] = {**err.traceback[-1], "line": header, "text": err.text or ""}
 
     def _loop_header(self, rel: str, line: int | None) -> int | None:
         """The first line of the innermost for/while loop of ``rel`` that holds ``line``."""
@@ -882,9 +889,12 @@ class _Run:
             if isinstance(f, dict):
                 tb.append({"file": _opt_s(f.get("file"), 500), "line": _opt_int(f.get("line")),
                            "func": _s(f.get("func"), 200), "text": _s(f.get("text"), 500)})
-        return StudentError(kind=kind, message=_s(e.get("message")) or "failed",
-                            file=_opt_s(e.get("file"), 500), line=_opt_int(e.get("line")),
-                            text=_opt_s(e.get("text"), 500), traceback=tb)
+        err = StudentError(kind=kind, message=_s(e.get("message")) or "failed",
+                           file=_opt_s(e.get("file"), 500), line=_opt_int(e.get("line")),
+                           text=_opt_s(e.get("text"), 500), traceback=tb)
+        if kind == "timeout":
+            self._at_loop(err)
+        return err
 
     def _array(self, ref: Any, cap: int) -> np.ndarray:
         if not isinstance(ref, str) or not _ARRAY_NAME.match(ref):

@@ -86,7 +86,13 @@ def _watch_runner(every: float = 0.5) -> None:
                 if mask & (select.POLLERR | select.POLLHUP):
                     os._exit(0)
 
-    threading.Thread(target=watch, name="grader-runner-watch", daemon=True).start()
+    # Started with every signal blocked, so it never takes one meant for the student's thread:
+    # the callback alarm must reach the main thread, or be blocked there, as without it.
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, signal.valid_signals())
+    try:
+        threading.Thread(target=watch, name="grader-runner-watch", daemon=True).start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int,

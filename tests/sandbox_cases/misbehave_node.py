@@ -37,6 +37,12 @@ class MisbehavingNode(Node):
                         pass
                 except BaseException:
                     pass
+        if BEHAVIOUR == "masked_loop":  # the alarm blocked in this thread: only a kill ends it
+            import signal
+
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            while True:
+                pass
         if BEHAVIOUR == "os_exit":
             os._exit(3)
         if BEHAVIOUR == "sys_exit":
