@@ -8,8 +8,8 @@ Usage::
 Three nodes are graded by the real ``grader run``: the reference; ``threshold``, the reference
 plus a fixed CPU cost a callback (a pure-Python loop whose length is fixed once, at the start,
 from the reference's measured callback, so the node answers 85-95% of the clouds at 0.5x); and
-``slow``, the struct-per-point decoder of ``fixtures/submissions/variants`` (about 5 s a
-1280x720 frame). Each is graded ``--repeats`` times under each condition:
+``slow``, the struct-per-point decoder of ``fixtures/submissions/variants`` (about 14 times
+the reference's CPU time on a 1280x720 frame, on the half threshold). Each is graded ``--repeats`` times under each condition:
 
 - ``idle``: nothing added (on a shared machine, whatever else runs there; see the load column);
 - ``busy``: two processes spinning on the CPU beside the grade;
@@ -51,9 +51,10 @@ sys.path.insert(0, str(REPO / "bench"))
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
 
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
-# Of the clouds the threshold node answers at 0.5x: inside the 85-95%, and clear of the
-# lag check's edge band (5% under the full point's 1.03 s a frame is 1.08 s, 90%).
-TARGET_SHARE = 0.86
+# Of the clouds the threshold node answers at 0.5x: the middle of the 85-95%, over the
+# full point's 1.0 s a frame (a flat backlog) by about as much as its cost moves between grades,
+# and inside the lag check's edge band (the full point up to about 1.28 s).
+TARGET_SHARE = 0.90
 SPIN = "import signal, sys\nsignal.signal(signal.SIGTERM, lambda *a: sys.exit(0))\nwhile True:\n    pass\n"
 # The fixed CPU cost added to the reference's callback: a loop of a fixed length (no memory
 # traffic, so its CPU time is what the machine's speed makes it).
@@ -275,20 +276,24 @@ def main(argv: list[str] | None = None) -> int:
                 # A first guess from the loop's speed here, then one grade by the current code
                 # to correct it: the node's scaled cost is the reference's budget times its
                 # cost over the reference's, so the loop's share of it is set by a ratio.
+                # Two corrections: one grade's ratio moves by up to a fifth between grades.
                 target = _target_seconds(frames)
                 iterations = int(max(0.0, target - 0.15) / _burn_per_iteration())
-                with Condition("idle", tmp) as cond:
-                    got = _grade(pythons["after"], REPO, _threshold_node(tmp / "calib", iterations),
-                                 tmp / "calib-out", rubric, True, cond, None)
-                nominal = 0.15
-                if got["scaled"] and got["scaled"] > nominal:
-                    iterations = int(iterations * (target - nominal) / (got["scaled"] - nominal))
-                if got["scaled"] is None:
-                    raise SystemExit(f"the calibration grade measured nothing: {got}")
+                nominal, seen = 0.15, []
+                for step in range(2):
+                    with Condition("idle", tmp) as cond:
+                        got = _grade(pythons["after"], REPO,
+                                     _threshold_node(tmp / f"calib{step}", iterations),
+                                     tmp / f"calib{step}-out", rubric, True, cond, None)
+                    if got["scaled"] is None:
+                        raise SystemExit(f"the calibration grade measured nothing: {got}")
+                    seen.append(got["scaled"])
+                    if got["scaled"] > nominal:
+                        iterations = int(iterations * (target - nominal) / (got["scaled"] - nominal))
                 print(f"threshold node: {iterations} loop iterations added to the reference's "
                       f"callback for a {target:.2f} s scaled callback ({TARGET_SHARE:.0%} "
-                      f"answered at 0.5x; the first guess measured {got['scaled']:.2f} s)",
-                      flush=True)
+                      f"answered at 0.5x; the calibration grades measured "
+                      f"{', '.join(f'{x:.2f}' for x in seen)} s)", flush=True)
             subs["threshold"] = _threshold_node(tmp / "subs", iterations)
         rows: list[dict[str, Any]] = []
         print(f"{'node':<10} {'code':<7} {'cond':<6} {'#':>2} {'lag':>4} {'share':>6} "

@@ -183,20 +183,21 @@ def test_lag_keeps_the_median_of_the_runs():
 
 
 def test_lag_on_the_edge_gives_the_higher_verdict():
-    # 1.1 s a frame: the backlog grows at one cloud a second, so half a point.
-    far = check_lag(_set(_timing_ctx(1.1), costs=[1.1, 1.3]), {})
+    # 1.4 s a frame: the backlog grows at one cloud a second, so half a point.
+    far = check_lag(_set(_timing_ctx(1.4), costs=[1.4, 1.6]), {})
     assert far.score == 0.5 and "On the edge" not in far.output
-    # 1.05 s: within the measurement's spread (5%) of keeping up at 0.9975 s, so the full point.
-    res = check_lag(_set(_timing_ctx(1.05), costs=[1.05, 1.0815]), {})
+    # 1.2 s: within the measurement's spread (20%) of keeping up, so the full point.
+    res = check_lag(_set(_timing_ctx(1.2), costs=[1.2, 1.236]), {})
     assert res.score == 1.0 and "On the edge" in res.output, res.output
     assert res.details["seconds"]["on_edge"] is True
     assert res.details["seconds"]["spread"] == pytest.approx(0.03, abs=0.001)
     assert "its runs in this one disagree by 3%" in res.output
+    assert "the measurement spreads by 20% between grades" in res.output
     # The band does not move with how much the runs disagree: where it starts is fixed.
-    assert check_lag(_set(_timing_ctx(1.1), costs=[1.1, 1.8]), {}).score == 0.5
-    # The half threshold has its edge too (2.01 s answers under half of the clouds).
-    assert check_lag(_set(_timing_ctx(2.08), costs=[2.08]), {}).score == 0.5
-    assert check_lag(_set(_timing_ctx(2.2), costs=[2.2]), {}).score == 0.0
+    assert check_lag(_set(_timing_ctx(1.4), costs=[1.4, 2.4]), {}).score == 0.5
+    # The half threshold has its edge too (2.05 s answers under half of the clouds).
+    assert check_lag(_set(_timing_ctx(2.45), costs=[2.45]), {}).score == 0.5
+    assert check_lag(_set(_timing_ctx(2.6), costs=[2.6]), {}).score == 0.0
 
 
 def test_lag_counts_skipped_clouds_as_not_answered():

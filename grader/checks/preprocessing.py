@@ -518,9 +518,12 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 
 
 # The lag measurement's own spread: how far a node's median-of-runs cost over the reference's
-# moves between grades of it on a loaded, a quota'd and an idle machine (bench/timing_stability.py).
-# A verdict that costs this much less would raise is given the higher one ("on the edge").
-EDGE = 0.05
+# moves between grades of it on an idle, a loaded and a quota'd machine and in a batch
+# (bench/timing_stability.py, 8 grades each: 1247-1457 ms scaled for the node 10% over the
+# full point, 17% apart; 1994-2383 ms for the struct-per-point decoder, 20% apart). Pure-Python
+# work slows differently from the NumPy reference, so the scaling leaves that much; a verdict
+# that a cost this much lower would raise is given the higher one ("on the edge").
+EDGE = 0.20
 
 
 def did_work(rec: RecordingRun) -> bool:
