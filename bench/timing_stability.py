@@ -22,7 +22,7 @@ interleaved grade by grade with this file's code so both see the same load; code
 the installed one runs from a small venv whose path file puts it first, so its sandbox workers
 run it too (run the bench from an export of a commit to keep editing meanwhile).
 
-It prints every grade (lag score, the share of clouds processed, the median measured cost per
+It prints every grade (lag score, the score the same measurements get with the old 5% edge band, the share of clouds processed, the median measured cost per
 timing frame, the judged frames), then per node and code whether the verdict and the judged
 frames were the same in every grade, and how far the median cost moved between conditions.
 ``--quick`` grades the recordings at 320x180 (the timing frames are always 1280x720) and
@@ -136,6 +136,29 @@ def _threshold_node(dest: Path, iterations: int) -> Path:
     return out
 
 
+def _verdict_at(det: dict[str, Any], band: float) -> float | None:
+    """The lag verdict these measurements would get with another edge band (the rubric's
+    thresholds, the check's simulation): the same grade judged by another band."""
+    from grader.checks.timing import simulate_playback
+
+    durs, stamps = det.get("durations"), det.get("stamps")
+    if not durs or not stamps or not det.get("did_work"):
+        return 0.0 if durs else None
+    stretch = float(det.get("stretch") or 1.0)
+    skipped_at = set(det.get("skipped_frames") or [])
+    skipped = [i in skipped_at for i in range(len(durs))]
+
+    def verdict(factor: float) -> float:
+        p = simulate_playback(stamps, [d * factor / stretch for d in durs],
+                              rate=float(det.get("rate", 0.5)), depth=int(det.get("depth", 10)),
+                              seconds=60.0, skipped=skipped)
+        if p.answered_fraction >= 0.9 and not p.backlog_grows:
+            return 1.0
+        return 0.5 if p.answered_fraction >= 0.5 else 0.0
+
+    return max(verdict(1.0), verdict(1.0 - band))
+
+
 def _summary(doc: dict) -> dict[str, Any]:
     """What the bench prints of one results.json."""
     lag = next((t for t in doc["tests"] if "lag" in t.get("tags", [])), None)
@@ -152,7 +175,7 @@ def _summary(doc: dict) -> dict[str, Any]:
     raw = {k: float(np.median(v)) for k, v in measured.items()
            if k in ("wall", "cpu", "waited") and isinstance(v, list) and v}
     ref = det.get("reference_durations") or []
-    return {"lag": lag["score"] if lag else None, "share": share,
+    return {"lag": lag["score"] if lag else None, "lag_5": _verdict_at(det, 0.05), "share": share,
             "raw": raw, "reference": float(np.median(ref)) if ref else None,
             "runs": measured.get("runs"), "spread": measured.get("spread"),
             "cost": float(np.median(durs)) if durs else None,
@@ -296,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{', '.join(f'{x:.2f}' for x in seen)} s)", flush=True)
             subs["threshold"] = _threshold_node(tmp / "subs", iterations)
         rows: list[dict[str, Any]] = []
-        print(f"{'node':<10} {'code':<7} {'cond':<6} {'#':>2} {'lag':>4} {'share':>6} "
+        print(f"{'node':<10} {'code':<7} {'cond':<6} {'#':>2} {'lag':>4} {'lag5':>4} {'share':>6} "
               f"{'cost ms':>8} {'scaled':>7} {'measure':<7} {'grade s':>7} {'load':>5}  "
               "judged frames", flush=True)
         k = 0
@@ -314,16 +337,18 @@ def main(argv: list[str] | None = None) -> int:
                         scaled = (f"{row['scaled'] * 1000:.0f}" if row["scaled"] is not None
                                   else "-")
                         print(f"{node:<10} {code_name:<7} {cond_name:<6} {rep:>2} "
-                              f"{row['lag']:>4} {row['share']:>6.1%} {cost:>8} {scaled:>7} "
+                              f"{row['lag']:>4} {row['lag_5']!s:>4} {row['share']:>6.1%} "
+                              f"{cost:>8} {scaled:>7} "
                               f"{row['measure']:<7} {row['seconds']:>7} {row['load']:>5}  "
                               f"{_judged_words(row['judged'])}", flush=True)
                         shutil.rmtree(tmp / f"out{k}", ignore_errors=True)
-        print("\nnode       code    verdicts same  judged same  share range    "
+        print("\nnode       code    verdicts same       judged same  share range    "
               "cost by condition (median ms; scaled in brackets)       moved (scaled)")
         for node in args.nodes:
             for code_name in codes:
                 mine = [r for r in rows if r["node"] == node and r["code"] == code_name]
                 same_v = len({r["lag"] for r in mine}) == 1
+                same_5 = len({r["lag_5"] for r in mine}) == 1
                 same_j = len({json.dumps(r["judged"], sort_keys=True) for r in mine}) == 1
                 shares = [r["share"] for r in mine]
                 by = {c: float(np.median([r["cost"] for r in mine if r["cond"] == c]))
@@ -331,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
                 sc = {c: float(np.median([r["scaled"] for r in mine if r["cond"] == c]))
                       for c in args.conditions}
                 costs = " ".join(f"{c} {by[c] * 1000:.0f} ({sc[c] * 1000:.0f})" for c in by)
-                print(f"{node:<10} {code_name:<7} {str(same_v):<14} {str(same_j):<12} "
+                print(f"{node:<10} {code_name:<7} {str(same_v):<5} (5%: {str(same_5):<5}) "
+                      f"{str(same_j):<12} "
                       f"{min(shares):.0%}-{max(shares):.0%}      {costs:<54} "
                       f"{_moved(by):.0%} ({_moved(sc):.0%})")
         if args.json:
