@@ -22,9 +22,10 @@ interleaved grade by grade with this file's code so both see the same load; code
 the installed one runs from a small venv whose path file puts it first, so its sandbox workers
 run it too (run the bench from an export of a commit to keep editing meanwhile).
 
-It prints every grade (lag score, the score the same measurements get with the old 5% edge band, the share of clouds processed, the median measured cost per
-timing frame, the judged frames), then per node and code whether the verdict and the judged
-frames were the same in every grade, and how far the median cost moved between conditions.
+It prints every grade (lag score; the score the same measurements get with the old 5% edge
+band; the share of clouds processed, the median measured cost per timing frame, the judged
+frames), then per node and code whether the verdict and the judged frames were the same in
+every grade, and how far the median cost moved between conditions.
 ``--quick`` grades the recordings at 320x180 (the timing frames are always 1280x720) and
 ``--timing-frames`` shortens the timing run, for a run that fits a shared machine's time.
 """
