@@ -49,15 +49,15 @@ variants:
   bug_struct_decode:
     why: >
       struct.unpack per point and field: about 2.6 to 3 s of CPU per full-resolution frame on
-      a shared 2-vCPU machine, 13.3 to 15.9 times the reference's (the median of each's timing
-      runs; bench/timing_stability.py, idle, busy, quota and batch): 1.99 to 2.38 s at the
-      reference's budgeted 150 ms. Playback at one cloud a second answers half of them up to
-      2.05 s, so it sits on the half threshold, within the measurement's own spread of it
-      (20%: a pure-Python decoder's CPU time over the NumPy reference's moves that much
-      between conditions); the higher verdict, half, is given every time, and said. Everything
-      else is full.
+      a shared 2-vCPU machine, 13.2 to 15.9 times the reference's (the median of each's timing
+      runs; bench/timing_stability.py, idle, busy, quota and batch; test_variant_slow): 1.98 to
+      2.38 s at the reference's budgeted 150 ms. Playback at one cloud a second answers half of
+      them up to 2.05 s, so it sits on the half threshold: under it, or over it by less than the
+      measurement's own spread (20%: a pure-Python decoder's CPU time over the NumPy
+      reference's moves that much between conditions), when the higher verdict is given and
+      said ("On the edge"). Half, every time. Everything else is full.
     scores: {lag: 0.5}
-    output: {lag: [backlog grows, "times the reference's", "On the edge"]}
+    output: {lag: [backlog grows, "times the reference's"]}
   bug_read_points_lists:
     why: >
       As bug_struct_decode, decoding through read_points into a list of lists: about 20 times
