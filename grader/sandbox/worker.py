@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> None:
 _STATE: dict[str, Any] = {}
 
 
-def _watch_runner(every: float = 0.5) -> None:
+def _watch_runner() -> None:
     """Leave when the runner is gone, seen as the read end of our stdout pipe closing.
 
     The kernel's parent-death signal is the first line; this covers the windows it leaves
@@ -81,8 +81,12 @@ def _watch_runner(every: float = 0.5) -> None:
     def watch() -> None:
         poller = select.poll()
         poller.register(1, select.POLLERR | select.POLLHUP)
+        # No timeout: a thread that woke to poll again would ask for the GIL, and each such
+        # request makes the main thread look at signals that other threads (DDS's, on real
+        # rclpy) took for it: a student's blocked alarm would then stop the callback on one
+        # engine and not on the other.
         while True:
-            for _, mask in poller.poll(every * 1000):
+            for _, mask in poller.poll():
                 if mask & (select.POLLERR | select.POLLHUP):
                     os._exit(0)
 
