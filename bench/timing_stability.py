@@ -52,10 +52,11 @@ sys.path.insert(0, str(REPO / "bench"))
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
 
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
-# Of the clouds the threshold node answers at 0.5x: the middle of the 85-95%, over the
-# full point's 1.0 s a frame (a flat backlog) by about as much as its cost moves between grades,
-# and inside the lag check's edge band (the full point up to about 1.28 s).
-TARGET_SHARE = 0.90
+# Of the clouds the threshold node answers at 0.5x: inside the 85-95%, over the full
+# point's 1.0 s a frame (a flat backlog), and inside the lag check's edge band (the full point up
+# to about 1.28 s) by more than its cost moves between grades (8% in one condition, 17% over
+# all: a node placed at 90%, 1.11 s, was measured at 1.15-1.35 s and got 1 or 0.5).
+TARGET_SHARE = 0.93
 SPIN = "import signal, sys\nsignal.signal(signal.SIGTERM, lambda *a: sys.exit(0))\nwhile True:\n    pass\n"
 # The fixed CPU cost added to the reference's callback: a loop of a fixed length (no memory
 # traffic, so its CPU time is what the machine's speed makes it).
@@ -303,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
                 # Two corrections: one grade's ratio moves by up to a fifth between grades.
                 target = _target_seconds(frames)
                 iterations = int(max(0.0, target - 0.15) / _burn_per_iteration())
-                nominal, seen = 0.15, []
+                # The loop's scaled seconds per iteration, from each grade; their mean sets it.
+                nominal, seen, per = 0.15, [], []
                 for step in range(2):
                     with Condition("idle", tmp) as cond:
                         got = _grade(pythons["after"], REPO,
@@ -313,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
                         raise SystemExit(f"the calibration grade measured nothing: {got}")
                     seen.append(got["scaled"])
                     if got["scaled"] > nominal:
-                        iterations = int(iterations * (target - nominal) / (got["scaled"] - nominal))
+                        per.append((got["scaled"] - nominal) / iterations)
+                        iterations = int((target - nominal) / float(np.mean(per)))
                 print(f"threshold node: {iterations} loop iterations added to the reference's "
                       f"callback for a {target:.2f} s scaled callback ({TARGET_SHARE:.0%} "
                       f"answered at 0.5x; the calibration grades measured "
