@@ -48,15 +48,15 @@ variants:
     output: {markers: ["0.7071"]}
   bug_struct_decode:
     why: >
-      struct.unpack per point and field: about 2.6 to 3.4 s of CPU per full-resolution frame on
-      a shared 2-vCPU machine, 13.2 to 16.9 times the reference's (the median of each's timing
+      struct.unpack per point and field: about 2 to 3.6 s of CPU per full-resolution frame on
+      a shared 2-vCPU machine, 13 to 17 times the reference's (the median of each's timing
       runs; bench/timing_stability.py in two stops, idle, busy, quota and batch;
-      test_variant_slow): 1.98 to 2.53 s at the reference's budgeted 150 ms. Playback at one
+      test_variant_slow): 1.95 to 2.55 s at the reference's budgeted 150 ms. Playback at one
       cloud a second answers half of them up to 2.05 s, and the higher verdict is given up to
-      a cost 20% lower (the measurement's spread between grades), about 2.5 s: half in all of
-      the last 28 grades measured, the highest at 2.53 s, at the band's end. A pure-Python
-      decoder's CPU time over the NumPy reference's moves by that much with the machine, so
-      this node can fall either side of the band's end: half or zero. Everything else is full.
+      a cost 20% lower (the measurement's spread between grades), about 2.5 s: in this stop's
+      20 bench grades half 19 times, zero once (2.55 s, in a batch). A pure-Python decoder's
+      CPU time over the NumPy reference's moves that much with the machine, so this node falls
+      either side of the band's end: half or zero. Everything else is full.
     scores: {lag: [0, 0.5]}
     output: {lag: [backlog grows, "times the reference's"]}
   bug_read_points_lists:
