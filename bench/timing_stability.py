@@ -8,8 +8,9 @@ Usage::
 Three nodes are graded by the real ``grader run``: the reference; ``threshold``, the reference
 plus a fixed CPU cost a callback (a pure-Python loop whose length is fixed once, at the start,
 from the reference's measured callback, so the node answers 85-95% of the clouds at 0.5x); and
-``slow``, the struct-per-point decoder of ``fixtures/submissions/variants`` (about 14 times
-the reference's CPU time on a 1280x720 frame, on the half threshold). Each is graded ``--repeats`` times under each condition:
+``slow``, the struct-per-point decoder of ``fixtures/submissions/variants`` (13 to 17 times
+the reference's CPU time on a 1280x720 frame, on the half threshold). Each is graded
+``--repeats`` times under each condition:
 
 - ``idle``: nothing added (on a shared machine, whatever else runs there; see the load column);
 - ``busy``: two processes spinning on the CPU beside the grade;
@@ -52,6 +53,11 @@ sys.path.insert(0, str(REPO / "bench"))
 sys.path.insert(0, str(REPO / "fixtures" / "submissions" / "variants"))
 
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
+# The rubric's lag thresholds and playback length, for verdicts recomputed with another band.
+_RUBRIC = yaml.safe_load((REPO / "rubrics" / "assignment1.yaml").read_text())
+LAG = {"simulate_seconds": float(_RUBRIC["timing"]["simulate_seconds"]),
+       **next(c["params"] for cat in _RUBRIC["categories"].values() for c in cat["checks"]
+              if c["id"] == "lag")}
 # Of the clouds the threshold node answers at 0.5x: inside the issue's 85-95%, over the full
 # point's 1.0 s a frame (a flat backlog), and inside the lag check's edge band (the full point up
 # to about 1.28 s) by more than its cost moves between grades (8% in one condition, 17% over
@@ -139,26 +145,25 @@ def _threshold_node(dest: Path, iterations: int) -> Path:
 
 
 def _verdict_at(det: dict[str, Any], band: float) -> float | None:
-    """The lag verdict these measurements would get with another edge band (the rubric's
-    thresholds, the check's simulation): the same grade judged by another band."""
+    """The lag verdict these measurements would get with another edge band: the same grade
+    judged by the check's own verdict with the rubric's thresholds."""
+    from grader.checks.preprocessing import lag_verdict
     from grader.checks.timing import simulate_playback
 
     durs, stamps = det.get("durations"), det.get("stamps")
-    if not durs or not stamps or not det.get("did_work"):
-        return 0.0 if durs else None
+    if not durs or not stamps:
+        return None
     stretch = float(det.get("stretch") or 1.0)
     skipped_at = set(det.get("skipped_frames") or [])
     skipped = [i in skipped_at for i in range(len(durs))]
 
-    def verdict(factor: float) -> float:
-        p = simulate_playback(stamps, [d * factor / stretch for d in durs],
-                              rate=float(det.get("rate", 0.5)), depth=int(det.get("depth", 10)),
-                              seconds=60.0, skipped=skipped)
-        if p.answered_fraction >= 0.9 and not p.backlog_grows:
-            return 1.0
-        return 0.5 if p.answered_fraction >= 0.5 else 0.0
+    def play(factor: float) -> Any:
+        return simulate_playback(stamps, [d * factor / stretch for d in durs],
+                                 rate=float(det.get("rate", 0.5)), depth=int(det.get("depth", 10)),
+                                 seconds=LAG["simulate_seconds"], skipped=skipped)
 
-    return max(verdict(1.0), verdict(1.0 - band))
+    return lag_verdict(play, bool(det.get("did_work")), LAG["full_fraction"],
+                       LAG["half_fraction"], band)[0]
 
 
 def _summary(doc: dict) -> dict[str, Any]:

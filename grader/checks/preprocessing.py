@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -526,6 +527,37 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 EDGE = 0.20
 
 
+def lag_verdict(play: Callable[[float], Any], worked: bool, full: float, half: float,
+                band: float = EDGE) -> tuple[float, Any, bool]:
+    """The lag score of a simulated playback, raised when the edge band would raise it.
+
+    Args:
+        play: The playback with every measured cost multiplied by a factor.
+        worked: Whether the node did the work (:func:`did_work`): speed counts only then.
+        full: The share of clouds answered, with a flat backlog, for the full point.
+        half: The share for half a point.
+        band: How much lower a cost the higher verdict is given for.
+
+    Returns:
+        (score, the playback at the measured costs, whether the band raised the score).
+    """
+
+    def score(p: Any) -> float:
+        if not worked:
+            return 0.0
+        if p.answered_fraction >= full and not p.backlog_grows:
+            return 1.0
+        return 0.5 if p.answered_fraction >= half else 0.0
+
+    sim = play(1.0)
+    measured = score(sim)
+    if measured < 1.0 and worked:
+        edged = score(play(1.0 - band))
+        if edged > measured:
+            return edged, sim, True
+    return measured, sim, False
+
+
 def did_work(rec: RecordingRun) -> bool:
     """Whether the node did the work on these frames: speed only counts for a node that does.
 
@@ -597,7 +629,8 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         return simulate_playback(stamps, [d * factor / stretch for d in durations], rate=rate,
                                  depth=depth, seconds=sim_seconds, skipped=skipped)
 
-    sim = play(1.0)
+    worked = did_work(rec)
+    res.score, sim, on_edge = lag_verdict(play, worked, full, half, band)
     res.details = {
         "durations": durations,
         "reference_durations": [f.cost for f in ref.frames] if ref is not None else None,
@@ -620,19 +653,7 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         res.details["reference_simulation"] = simulate_playback(
             stamps, [f.cost / stretch for f in ref.frames], rate=rate, depth=depth,
             seconds=sim_seconds).to_dict()
-    worked = did_work(rec)
     res.details["did_work"] = worked
-
-    def verdict(p: Any) -> float:
-        if not worked:
-            return 0.0
-        if p.answered_fraction >= full and not p.backlog_grows:
-            return 1.0
-        return 0.5 if p.answered_fraction >= half else 0.0
-
-    res.score = verdict(sim)
-    edge = play(1.0 - band) if res.score < 1.0 and worked else None
-    on_edge = edge is not None and verdict(edge) > res.score
     res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
     runs = f"the median of {rec.runs} runs" if rec.runs > 1 else "one run"
@@ -677,7 +698,6 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     lines += ros_lines
     lines.append(f"Full point at ≥ {full:.0%} answered with a flat backlog, half at ≥ {half:.0%}.")
     if on_edge:
-        res.score = verdict(edge)
         lines.append(
             f"On the edge: {1 - band:.0%} of the times measured would earn {res.score:g}, and "
             f"the measurement spreads by {band:.0%} between grades (its runs in this one "
