@@ -8,6 +8,7 @@ import shutil
 import stat
 import zipfile
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -247,43 +248,45 @@ def _copy_entry(e: Entry, root: Path, limits: IntakeLimits, total: int) -> int:
     except OSError as exc:
         raise IntakeError(f"entry {e.name!r} cannot be written: {exc.strerror}") from exc
     written = 0
-    try:
-        with os.fdopen(fd, "wb") as out, e.open() as src:
-            while True:
-                chunk = src.read(CHUNK)
-                if not chunk:
-                    break
-                written += len(chunk)
-                total += len(chunk)
-                if written > e.size:
-                    raise IntakeError(f"entry {e.name!r} expands beyond its declared size")
-                if total > limits.max_total_bytes:
-                    raise IntakeError(
-                        f"the submission expands beyond {limits.max_total_bytes / MB:.0f} MB "
-                        f"(while reading {e.name!r})"
-                    )
-                if (
-                    e.compress_size is not None
-                    and written > limits.ratio_min_bytes
-                    and written > limits.max_ratio * max(e.compress_size, 1)
-                ):
-                    raise IntakeError(
-                        f"entry {e.name!r} is compressed more than {limits.max_ratio:.0f}:1 "
-                        f"(a zip bomb?)"
-                    )
-                out.write(chunk)
-    except IntakeError:
-        raise
-    except Exception as exc:
-        raise _unreadable(e.name, exc) from exc
+    with _reading(e.name), os.fdopen(fd, "wb") as out, e.open() as src:
+        while True:
+            chunk = src.read(CHUNK)
+            if not chunk:
+                break
+            written += len(chunk)
+            total += len(chunk)
+            if written > e.size:
+                raise IntakeError(f"entry {e.name!r} expands beyond its declared size")
+            if total > limits.max_total_bytes:
+                raise IntakeError(
+                    f"the submission expands beyond {limits.max_total_bytes / MB:.0f} MB "
+                    f"(while reading {e.name!r})"
+                )
+            if (
+                e.compress_size is not None
+                and written > limits.ratio_min_bytes
+                and written > limits.max_ratio * max(e.compress_size, 1)
+            ):
+                raise IntakeError(
+                    f"entry {e.name!r} is compressed more than {limits.max_ratio:.0f}:1 "
+                    f"(a zip bomb?)"
+                )
+            out.write(chunk)
     return total
 
 
-def _unreadable(name: str, exc: Exception) -> IntakeError:
-    """Name an entry that failed while its bytes were read (zlib, lzma, zipfile or OS errors)."""
-    if isinstance(exc, (zipfile.BadZipFile, EOFError)):
-        return IntakeError(f"entry {name!r} cannot be read (the zip is damaged): {exc}")
-    return IntakeError(f"entry {name!r} cannot be read: {exc}")
+@contextmanager
+def _reading(name: str) -> Iterator[None]:
+    """Turn what reading an entry's bytes raises (zlib, lzma, zipfile or OS errors) into an
+    IntakeError naming the entry."""
+    try:
+        yield
+    except IntakeError:
+        raise
+    except (zipfile.BadZipFile, EOFError) as exc:
+        raise IntakeError(f"entry {name!r} cannot be read (the zip is damaged): {exc}") from exc
+    except Exception as exc:
+        raise IntakeError(f"entry {name!r} cannot be read: {exc}") from exc
 
 
 def folder_entries(
@@ -366,20 +369,15 @@ def _unpack_zip(
     def inner(entry: Entry) -> list[str]:
         tmp.mkdir(exist_ok=True)
         inner_path = tmp / "inner.zip"
-        try:
-            with open(inner_path, "wb") as out, entry.open() as src:
-                # The inner zip's bytes count against the total cap like any kept file.
-                copied = 0
-                for chunk in iter(lambda: src.read(CHUNK), b""):
-                    copied += len(chunk)
-                    if copied > limits.max_total_bytes:
-                        raise IntakeError(f"the nested zip {entry.name!r} is larger than "
-                                          f"{limits.max_total_bytes / MB:.0f} MB")
-                    out.write(chunk)
-        except IntakeError:
-            raise
-        except Exception as exc:
-            raise _unreadable(entry.name, exc) from exc
+        with _reading(entry.name), open(inner_path, "wb") as out, entry.open() as src:
+            # The inner zip's bytes count against the total cap like any kept file.
+            copied = 0
+            for chunk in iter(lambda: src.read(CHUNK), b""):
+                copied += len(chunk)
+                if copied > limits.max_total_bytes:
+                    raise IntakeError(f"the nested zip {entry.name!r} is larger than "
+                                      f"{limits.max_total_bytes / MB:.0f} MB")
+                out.write(chunk)
         notes.append(f"unwrapped nested zip {entry.name}")
         with zip_entries(inner_path, limits, entry.name) as entries:
             return materialize(entries, root, limits, notes, skipped)
