@@ -192,8 +192,8 @@ def test_killed_grader_leaves_no_worker(sandbox):
     finally:
         proc.kill()
         proc.wait()
-    # Gone within a second or two (the worker's watch looks twice a second); one left after
-    # 10 s is left for good.
+    # Gone within a second or two (the worker's watch wakes when the runner's end of its
+    # stdout closes); one left after 10 s is left for good.
     t_kill = time.monotonic()
     left = H.processes_mentioning(str(tmp))
     while left and time.monotonic() - t_kill < 10.0:
