@@ -32,7 +32,7 @@ def run(dl: Path, out: Path, private: bool) -> float:
                            "--jobs", "2", "--no-similarity"], env=env, capture_output=True,
                           text=True)
     took = time.monotonic() - t0
-    print(proc.stdout.strip().splitlines()[0] if proc.stdout else proc.stderr[-500:])
+    print(proc.stdout.strip().splitlines()[-2] if proc.stdout else proc.stderr[-500:])
     return took
 
 

@@ -14,15 +14,7 @@ import time
 
 import numpy as np
 
-from grader.evidence import (
-    FrameRun,
-    FrameTruth,
-    MarkerData,
-    PublishedCloud,
-    RecordingRun,
-    RecordingTruth,
-    RunEvidence,
-)
+from grader.evidence import FrameRun, MarkerData, PublishedCloud, RecordingRun, RunEvidence
 from grader.pictures.camera import fit_camera
 from grader.pictures.frames import (
     THUMB,
@@ -32,6 +24,7 @@ from grader.pictures.frames import (
     run_pictures,
     truth_overlay,
 )
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.labels import label_points
 from grader.recordings.model import OAKD_FRAME, Cloud
 from grader.recordings.scenes import build_scene, poses, render

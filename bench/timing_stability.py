@@ -24,8 +24,9 @@ the installed one runs from a small venv whose path file puts it first, so its s
 run it too (run the bench from an export of a commit to keep editing meanwhile).
 
 It prints every grade (lag score; the score the same measurements get with the old 5% edge
-band; the share of clouds processed, the median measured cost per timing frame, the judged
-frames), then per node and code whether the verdict and the judged frames were the same in
+band; the share of clouds processed, the median measured cost per timing frame, the scaled
+cost the verdict rests on and the share of it modelled (Humble's setter checks charged at the
+rubric's rate), the judged frames), then per node and code whether the verdict and the judged frames were the same in
 every grade, and how far the median cost moved between conditions.
 ``--quick`` grades the recordings at 320x180 (the timing frames are always 1280x720) and
 ``--timing-frames`` shortens the timing run, for a run that fits a shared machine's time.
@@ -148,17 +149,19 @@ def _verdict_at(det: dict[str, Any], band: float) -> float | None:
     """The lag verdict these measurements would get with another edge band: the same grade
     judged by the check's own verdict with the rubric's thresholds."""
     from grader.checks.preprocessing import lag_verdict
-    from grader.checks.timing import simulate_playback
+    from grader.checks.timing import scaled_costs, simulate_playback
 
     durs, stamps = det.get("durations"), det.get("stamps")
     if not durs or not stamps:
         return None
-    stretch = float(det.get("stretch") or 1.0)
+    # What the check's playback ran (each frame at its group's median), where it says so.
+    costs = ((det.get("seconds") or {}).get("typical")
+             or scaled_costs(durs, float(det.get("stretch") or 1.0), det.get("modelled")))
     skipped_at = set(det.get("skipped_frames") or [])
     skipped = [i in skipped_at for i in range(len(durs))]
 
     def play(factor: float) -> Any:
-        return simulate_playback(stamps, [d * factor / stretch for d in durs],
+        return simulate_playback(stamps, [c * factor for c in costs],
                                  rate=float(det.get("rate", 0.5)), depth=int(det.get("depth", 10)),
                                  seconds=LAG["simulate_seconds"], skipped=skipped)
 
@@ -182,12 +185,20 @@ def _summary(doc: dict) -> dict[str, Any]:
     raw = {k: float(np.median(v)) for k, v in measured.items()
            if k in ("wall", "cpu", "waited") and isinstance(v, list) and v}
     ref = det.get("reference_durations") or []
+    from grader.checks.timing import scaled_costs
+
+    # What the verdict rests on: the measured cost after the reference's scaling, plus the
+    # modelled (Humble's setter checks at the rubric's rate; none before they were modelled).
+    modelled = det.get("modelled") or []
+    scaled = float(np.median(scaled_costs(durs, stretch, modelled))) if durs else None
     return {"lag": lag["score"] if lag else None, "lag_5": _verdict_at(det, 0.05), "share": share,
             "raw": raw, "reference": float(np.median(ref)) if ref else None,
             "runs": measured.get("runs"), "spread": measured.get("spread"),
             "cost": float(np.median(durs)) if durs else None,
-            # What the verdict rests on: the cost after the reference's scaling.
-            "scaled": float(np.median(durs)) / stretch if durs else None,
+            "scaled": scaled,
+            "modelled": float(np.median(modelled)) if modelled else 0.0,
+            "modelled_share": (float(np.median(modelled)) / scaled if modelled and scaled
+                               else 0.0),
             "measure": det.get("measure", "wall"), "judged": judged,
             "score": doc.get("score")}
 
@@ -329,8 +340,8 @@ def main(argv: list[str] | None = None) -> int:
             subs["threshold"] = _threshold_node(tmp / "subs", iterations)
         rows: list[dict[str, Any]] = []
         print(f"{'node':<10} {'code':<7} {'cond':<6} {'#':>2} {'lag':>4} {'lag5':>4} {'share':>6} "
-              f"{'cost ms':>8} {'scaled':>7} {'measure':<7} {'grade s':>7} {'load':>5}  "
-              "judged frames", flush=True)
+              f"{'cost ms':>8} {'scaled':>7} {'model%':>6} {'measure':<7} {'grade s':>7} "
+              f"{'load':>5}  judged frames", flush=True)
         k = 0
         for node in args.nodes:
             for cond_name in args.conditions:
@@ -347,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
                                   else "-")
                         print(f"{node:<10} {code_name:<7} {cond_name:<6} {rep:>2} "
                               f"{row['lag']:>4} {row['lag_5']!s:>4} {row['share']:>6.1%} "
-                              f"{cost:>8} {scaled:>7} "
+                              f"{cost:>8} {scaled:>7} {row['modelled_share']:>6.0%} "
                               f"{row['measure']:<7} {row['seconds']:>7} {row['load']:>5}  "
                               f"{_judged_words(row['judged'])}", flush=True)
                         shutil.rmtree(tmp / f"out{k}", ignore_errors=True)

@@ -16,6 +16,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str, str]] = {
     ("run",): ("grader.run", "cli_run", "grade one submission"),
     ("check",): ("grader.selfcheck", "cli_check", "self-check your work (public checks only)"),
     ("batch",): ("grader.batch.runner", "cli_batch", "grade a folder or a Canvas download"),
+    ("batch", "merge"): ("grader.batch.runner", "cli_merge", "merge the shards of a batch"),
     ("checkoff",): ("grader.checkoff.sheet", "cli_checkoff", "write the oral-checkoff sheet"),
     ("checkoff", "record"): ("grader.checkoff.record", "cli_record", "store the TA's checkoff"),
     ("fixtures", "make"): ("grader.recordings.generate", "cli_make", "generate recordings"),
@@ -45,21 +46,38 @@ def _add_arguments(path: tuple[str, ...], p: argparse.ArgumentParser) -> None:
         p.add_argument("--forbid", action="append", default=[], help=argparse.SUPPRESS)
         p.add_argument("--public-only", action="store_true", help=argparse.SUPPRESS)
         p.add_argument("--no-reference", action="store_true", help=argparse.SUPPRESS)
+        # A batch's job: its share of the machine's memory (MB) and CPUs.
+        p.add_argument("--share-memory-mb", type=int, default=None, help=argparse.SUPPRESS)
+        p.add_argument("--share-cpus", type=float, default=None, help=argparse.SUPPRESS)
     elif path == ("check",):
         p.add_argument("path", nargs="?", default=".", help="your submission (default: here)")
         p.add_argument("--out", default="grader-check", help="output folder")
         p.add_argument("--quick", action="store_true",
                        help="grade on the bundled 320x180 recordings (default: 1280x720)")
     elif path == ("batch",):
-        p.add_argument("input", help="folder of submissions or a Canvas bulk-download zip")
+        p.add_argument("input", help="folder of submissions or a Canvas bulk-download zip "
+                                     "(grader batch merge DIR ... --out DIR: merge shards)")
         p.add_argument("--out", required=True, help="output folder")
-        p.add_argument("--jobs", type=int, default=2, help="submissions graded at once")
+        p.add_argument("--jobs", default="auto",
+                       help="submissions graded at once: auto (default: as many as the CPUs "
+                            "and memory fit) or a number")
+        p.add_argument("--force", action="store_true",
+                       help="run --jobs N even when that many do not fit")
+        p.add_argument("--shard", default=None, metavar="K/N",
+                       help="grade only the K-th of N parts (merge them with batch merge)")
         p.add_argument("--timeout", type=float, default=None, help="seconds per submission")
         p.add_argument("--rubric", default=None)
         p.add_argument("--bags", default=None)
         p.add_argument("--quick", action="store_true",
                        help="grade on the bundled 320x180 recordings (default: 1280x720)")
         p.add_argument("--roster", default=None, help="roster CSV mapping ids to names/SIS ids")
+        p.add_argument("--assignment-id", default="0", help="Canvas assignment id for grades.csv")
+        p.add_argument("--assignment-name", default="Assignment 1")
+        p.add_argument("--no-similarity", action="store_true")
+    elif path == ("batch", "merge"):
+        p.add_argument("parts", nargs="+", metavar="DIR", help="the output folder of each shard")
+        p.add_argument("--out", required=True, help="the merged output folder")
+        p.add_argument("--rubric", default=None)
         p.add_argument("--assignment-id", default="0", help="Canvas assignment id for grades.csv")
         p.add_argument("--assignment-name", default="Assignment 1")
         p.add_argument("--no-similarity", action="store_true")
@@ -119,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             head = path[0]
             if head not in groups:
-                if head in ("checkoff",):
+                if head in ("checkoff", "batch"):
                     continue
                 g = sub.add_parser(head, help=f"{head} commands")
                 groups[head] = g.add_subparsers(dest="subcommand", metavar="SUBCOMMAND")
@@ -137,14 +155,16 @@ def main(argv: list[str] | None = None) -> int:
         The exit status: 0 when a result was written, 2 for bad arguments, 3 for a grader fault.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:2] == ["checkoff", "record"]:
-        p = argparse.ArgumentParser(prog="grader checkoff record")
-        _add_arguments(("checkoff", "record"), p)
+    if tuple(argv[:2]) in (("checkoff", "record"), ("batch", "merge")):
+        # A sub-command of a command that takes a positional argument itself: parsed apart.
+        path = (argv[0], argv[1])
+        p = argparse.ArgumentParser(prog=f"grader {path[0]} {path[1]}")
+        _add_arguments(path, p)
         try:
             args = p.parse_args(argv[2:])
         except SystemExit as exc:
             return int(exc.code or 0) and EXIT_USAGE
-        args._path = ("checkoff", "record")
+        args._path = path
     else:
         parser = build_parser()
         try:

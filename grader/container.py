@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,6 +72,25 @@ class ContainerLimits:
         if self.memory_bytes is None:
             return wanted_mb
         return max(64, min(wanted_mb, self.memory_mb - GRADER_SHARE_MB + ADDRESS_SLACK_MB))
+
+    def share(self, memory_mb: int, cpus: float) -> ContainerLimits:
+        """These limits as one of several grades side by side sees them (a batch's job).
+
+        The cgroup's counters (usage, peak, OOM kills) stay the whole container's: a kill
+        there is still this grade's to explain.
+
+        Args:
+            memory_mb: The job's share of the memory.
+            cpus: The job's share of the CPUs.
+
+        Returns:
+            The limits with the smaller of each.
+        """
+        mem = memory_mb * MB if self.memory_bytes is None else min(self.memory_bytes,
+                                                                   memory_mb * MB)
+        return dataclasses.replace(
+            self, memory_bytes=mem, cpus=min(self.cpus, cpus),
+            sources=(*self.sources, f"batch share: {memory_mb} MB, {cpus:g} CPU"))
 
     def too_small(self) -> bool:
         """Whether the container's memory is below what the grader itself needs."""

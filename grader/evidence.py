@@ -11,10 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from grader.recordings.derivedcache import FrameStore
 from grader.recordings.model import Cloud
-from grader.recordings.pointindex import PointIndex
-from grader.recordings.truth import TruthFrame
 from grader.spill import SpillDict
 
 
@@ -96,6 +93,11 @@ class FrameRun:
     # Seconds of the callback the ROS stand-in spent in its own code: "setters" (message
     # field assignment), "publish", "point_cloud2" (the sensor_msgs_py helpers).
     ros_seconds: dict[str, float] = field(default_factory=dict)
+    # Sequence elements the stand-in's setters checked in the callback that Humble's generated
+    # setters check one Python step each (a bytes cloud: a step a byte). Checked the fast way
+    # and not timed: the lag check charges them at the rubric's nominal rate
+    # (grader.checks.timing.modelled_seconds), the same in every grade.
+    checked: int = 0
     # Seconds of the callback the worker's thread was runnable but not running (another
     # process had the CPU, or a CPU quota held it back); None when the kernel did not say.
     run_delay: float | None = None
@@ -228,35 +230,6 @@ class RunEvidence:
     held_seconds: float = 0.0
     restarts: int = 0
     stopped: StudentError | None = None  # whole-run limit hit
-
-
-@dataclass
-class FrameTruth:
-    """One input frame as the parent knows it: decoded cloud, truth and point labels."""
-
-    index: int
-    stamp_ns: int
-    cloud: Cloud
-    truth: TruthFrame | None
-    plane_index: np.ndarray | None = None  # int16 per point: index into truth.planes or -1
-    cylinder_index: np.ndarray | None = None  # int16 per point: index into truth.cylinders or -1
-    point_index: PointIndex | None = None  # the finite rows keyed by their bits (made on first use)
-    finite: int | None = None  # how many points are finite (counted while decoding)
-    # Per-frame structures the checks share (box masks, grid cells), computed once; their
-    # arrays are kept in the grade's spill files (grader.spill), not in the heap.
-    derived: dict[Any, Any] = field(default_factory=SpillDict, repr=False, compare=False)
-    # Where those structures are kept for the next grade (a cached recording's frames only).
-    store: FrameStore | None = field(default=None, repr=False, compare=False)
-
-
-@dataclass
-class RecordingTruth:
-    """A recording as graded: frames with truth, in order."""
-
-    name: str
-    path: str
-    frames: list[FrameTruth]
-    full_resolution: bool = False
 
 
 @dataclass

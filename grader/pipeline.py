@@ -16,12 +16,13 @@ import numpy as np
 from grader import spill
 from grader.checks.base import REGISTRY, CheckContext, CheckResult
 from grader.container import memory_failures, read_limits
-from grader.evidence import FrameTruth, ProbeSpec, RecordingTruth, RunEvidence
+from grader.evidence import ProbeSpec, RunEvidence
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
 from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
 from grader.sandbox.hold import Hold
-from grader.sandbox.protocol import HANG_FACTOR, SETUP_NOTES, frame_files
+from grader.sandbox.protocol import SETUP_NOTES, frame_files
 from grader.timing_runs import (
     REFERENCE_RUNS,
     REPEAT_SECONDS,
@@ -364,7 +365,14 @@ class Pipeline:
         """
         import dataclasses
 
-        from grader.sampling import plan_sample, task_deadlines, timing_speed
+        from grader.checks.timing import check_rate
+        from grader.sampling import (
+            hang_seconds,
+            hung_on_timing,
+            plan_sample,
+            task_deadlines,
+            timing_speed,
+        )
         from grader.sandbox.runner import run_job
 
         t0 = time.monotonic()
@@ -430,14 +438,15 @@ class Pipeline:
         timing_rec = timing_ev.recordings.get(self.timing_name or "") if timing_ev else None
         # The same measure as the lag check's (CPU time, the median of the timing runs), so
         # the frames judged do not move with the machine's load.
-        per_frame = timing_speed(timing_rec)
+        per_frame = timing_speed(timing_rec, check_rate(self.rubric.timing))
         if per_frame is not None:
             # Planned on CPU time (repeatable), spent in wall time: on a CPU quota (0.5 vCPU on
             # Gradescope) a second of the node's work takes two. The container's size is a
             # setting, not noise: this moves the judged frames between containers, never
             # between grades in one.
             per_frame = self.container.wall_seconds(per_frame)
-        if per_frame is None and timing_rec is not None and timing_rec.cut:
+        if per_frame is None and timing_rec is not None and timing_rec.cut and not hung_on_timing(
+                timing_rec):
             # Not one timing frame finished within the timing run's cap: at least that long.
             per_frame = TIMING_SHARE * limits.submission_seconds
         if per_frame is not None:
@@ -463,8 +472,15 @@ class Pipeline:
         if planned:
             # The hang detector measured against the node's own speed: a node that took 100 s
             # on a timing frame (a slow node on a loaded machine) is not hung at 120 s.
-            rest = dataclasses.replace(rest, callback_seconds=max(
-                rest.callback_seconds, HANG_FACTOR * max(planned)))
+            rest = dataclasses.replace(rest, callback_seconds=hang_seconds(
+                max(planned), rest.callback_seconds))
+        elif hung_on_timing(timing_rec):
+            # Every timing frame hung: the recordings' frames are stopped at the floor, with
+            # no restart, and the run has time for two (a node that takes the alarm would
+            # otherwise hang the floor's time on every frame of every recording).
+            hang = hang_seconds(None, rest.callback_seconds)
+            rest = dataclasses.replace(rest, max_restarts=0, callback_seconds=hang,
+                                       submission_seconds=min(rest.submission_seconds, 2 * hang))
         self.progress.step("run", f"{self.located.graded_file} on {len(rec_tasks)} recordings"
                            + (" (a sample: too slow for every frame)"
                               if self.sampling and self.sampling.sampled else ""))

@@ -177,6 +177,12 @@ def cli_run(args: argparse.Namespace) -> int:
         label=getattr(args, "label", None),
         engine=getattr(args, "engine", None),
     )
+    mem, cpus = getattr(args, "share_memory_mb", None), getattr(args, "share_cpus", None)
+    if mem is not None and cpus is not None:
+        from grader.container import read_limits
+
+        # One of a batch's grades side by side: its share, not the whole container.
+        opts.container = read_limits().share(mem, cpus)
     why = engine_problem(opts)
     if why:
         print(f"grader run: {why}", file=sys.stderr)

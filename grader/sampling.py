@@ -15,6 +15,13 @@ TIMING_SHARE = 1 / 3  # of the submission's budget the timing run may use at mos
 # use at most: seconds for a sound node, so only a method that hangs ever meets it.
 PROBE_SHARE = 0.2
 MAX_STRIDE = 1 << 10
+# A frame (callback or timer) of the recordings' run is stopped as a hang after HANG_FACTOR
+# times the node's planned time for it (grader.sandbox.protocol), never sooner than this: the
+# node's speed is measured by then, so the rubric's callback limit (120 s, set for a node
+# whose speed is unknown) would let one hang hold a batch's slot for minutes. 30 s is six
+# times the slowest node the variants hold (bug_struct_decode, about 2.5 s a frame at
+# 1280x720, so 5 s under load) and leaves a worker's import and construction time to spare.
+HANG_FLOOR_SECONDS = 30.0
 
 
 @dataclass
@@ -108,22 +115,58 @@ class SamplePlan:
         }
 
 
-def timing_speed(rec: Any) -> float | None:
+def hung(frame: Any) -> bool:
+    """Whether a frame ended as a hang (stopped by a time limit), so it says how long the
+    limit was, not how fast the node is."""
+    return not frame.ok and frame.error is not None and frame.error.kind == "timeout"
+
+
+def hung_on_timing(rec: Any) -> bool:
+    """Whether every timing frame the node was fed hung (not one finished)."""
+    return rec is not None and bool(rec.frames) and all(hung(f) for f in rec.frames)
+
+
+def hang_seconds(planned_seconds: float | None, limit: float) -> float:
+    """When the recordings' run stops one of the node's frames as a hang.
+
+    Args:
+        planned_seconds: The node's planned seconds for its slowest frame (None: every
+            timing frame hung, so the node is planned as hung).
+        limit: The rubric's callback limit (``limits.callback_seconds``).
+
+    Returns:
+        :data:`HANG_FACTOR` times the planned seconds, at least :data:`HANG_FLOOR_SECONDS`
+        (or the rubric's limit when that is shorter).
+    """
+    from grader.sandbox.protocol import HANG_FACTOR
+
+    floor = min(HANG_FLOOR_SECONDS, limit)
+    return floor if planned_seconds is None else max(floor, HANG_FACTOR * planned_seconds)
+
+
+def timing_speed(rec: Any, rate: float = 0.0) -> float | None:
     """The node's seconds a frame that sampling is planned on: the median over the timing
     frames of each frame's cost, the lag check's own measure (the CPU time of the callback,
-    at most its wall time, the median of the timing runs), so the frames judged do not move
-    with the machine's load. The plan's other input, the seconds the recordings may take, is
-    the caller's (on the clock).
+    at most its wall time, the median of the timing runs, plus what the stand-in emulates
+    charged at the rubric's rate), so the frames judged do not move with the machine's load.
+    The plan's other input, the seconds the recordings may take, is the caller's (on the
+    clock).
 
     Args:
         rec: The timing frames as run (``evidence.RecordingRun``).
+        rate: Seconds an element Humble's setters check (``grader.checks.timing.check_rate``):
+            the modelled time is planned as the node's own, as the lag check charges it.
 
     Returns:
-        Seconds a frame, or None when no timing frame finished.
+        Seconds a frame, or None when no timing frame finished. A frame that hung is left
+        out: its time is the limit's (before, one hung frame planned the node at 120 s a
+        frame, and its recordings' hangs were let run for 600 s).
     """
     if rec is None or not rec.frames:
         return None
-    costs = sorted(f.cost for f in rec.frames)
+    costs = sorted(f.cost + f.checked * rate for f in rec.frames if not hung(f))
+    if not costs:
+        return None
     mid = len(costs) // 2
     return costs[mid] if len(costs) % 2 else (costs[mid - 1] + costs[mid]) / 2
 

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from grader.evidence import FrameTruth
 from grader.pictures.camera import fit_camera
 from grader.pictures.frames import anchor, encode, truth_overlay
 from grader.recordings import RecordingError
+from grader.recordings.decoded import FrameTruth
 from grader.recordings.model import DEFAULT_TOPIC
 from grader.recordings.truth import Truth, truth_path_for
 from grader.recordings.truthfix import Applied, fix_path_for, load_fixed_truth

@@ -38,6 +38,15 @@ timing:
   rate: 0.5                   # ros2 bag play --rate
   queue_depth: 10             # default when the subscription's depth cannot be read
   reference_nominal_seconds: 0.15  # the reference's budgeted median; a slower machine stretches the period
+  # Humble's sequence setters check a bytes value one element at a time in Python; the stand-in
+  # counts those elements and charges them at this rate on the nominal machine (the one on which
+  # the reference takes reference_nominal_seconds), the course's stated assumption, like the
+  # reference's 150 ms. Measured by bench/setter_rate.py (the setter's loop as the stand-in ran
+  # it, over the reference's CPU time a 1280x720 timing frame, one BLAS thread as in the
+  # sandbox; 2 shared vCPUs, load 1.1-1.4): median 180.4 ns of 27 rounds (idle 200.8, two busy
+  # processes beside 179.7, 0.5-vCPU quota 175.6; all 165.4-210.0). A grade of the old code
+  # agrees: 913 ms scaled for 5.37 M elements a frame, 170 ns.
+  humble_check_ns_per_element: 180
   simulate_seconds: 60        # length of the simulated looped playback
 
 categories:

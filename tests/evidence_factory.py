@@ -7,14 +7,13 @@ import numpy as np
 from grader.checks.base import CheckContext
 from grader.evidence import (
     FrameRun,
-    FrameTruth,
     MarkerData,
     Publish,
     PublishedCloud,
     RecordingRun,
-    RecordingTruth,
     RunEvidence,
 )
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.model import OAKD_FRAME, Cloud
 from grader.recordings.truth import Cylinder, Plane, TruthFrame
 

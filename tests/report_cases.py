@@ -11,7 +11,6 @@ from evidence_factory import STAMP0, cylinder_marker, frame_run, frame_truth, pu
 
 from grader.checks import cylinders, labeling, planes, preprocessing, ros_integration  # noqa: F401
 from grader.checks.base import REGISTRY, CheckContext
-from grader.checks.common import in_box
 from grader.checks.labeling import HSV_ARRAYS, HSV_SCALAR, hsv_probe_colors
 from grader.evidence import (
     FrameRun,
@@ -19,10 +18,11 @@ from grader.evidence import (
     ProbeResult,
     Publish,
     RecordingRun,
-    RecordingTruth,
     RunEvidence,
     StudentError,
 )
+from grader.geometry import in_box
+from grader.recordings.decoded import RecordingTruth
 from grader.results import DeductionResult, build_results
 from grader.rubric import load_rubric
 

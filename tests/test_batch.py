@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+import test_container
 from batch_cases.cases import (
     small_rubric,
     sources,
@@ -32,6 +33,8 @@ from grader.batch.gradebook import Outcome, write_grades_csv, write_summary_csv
 from grader.batch.index import histogram_svg, index_context
 from grader.batch.state import Manifest, job_key, submission_sha256
 from grader.rubric import load_rubric
+
+cgroup_factory = test_container.cgroup_factory  # the fixture, for a batch in a real cgroup
 
 GRADES_HEADER = "Student,ID,SIS User ID,SIS Login ID,Section,Assignment 1 (777)"
 SUMMARY_HEADER = (
@@ -218,7 +221,7 @@ def small_batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
     roster = write_roster(tmp / "roster.csv")
     out = tmp / "out"
     args = [str(dl), "--out", str(out), "--rubric", str(rubric), "--roster", str(roster),
-            "--jobs", "2", "--timeout", "12", "--assignment-id", "777"]
+            "--jobs", "2", "--force", "--timeout", "12", "--assignment-id", "777"]
     t0 = time.monotonic()
     proc = batch(*args)
     return {"tmp": tmp, "dl": dl, "out": out, "args": args, "proc": proc,
@@ -229,6 +232,14 @@ def test_small_batch_outputs(small_batch: dict) -> None:
     proc, out = small_batch["proc"], small_batch["out"]
     assert proc.returncode == 0, proc.stderr
     assert "3 submissions: 2 graded, 0 grader faults, 1 timed out" in proc.stdout
+    first = proc.stdout.splitlines()[0]
+    assert first.startswith("grader batch: 2 job(s) side by side") and "3 to grade" in first
+    assert "each grade gets" in first
+    # Without a terminal, a plain line a grade, with the count, failures and an estimate.
+    done = [ln for ln in proc.stderr.splitlines() if ln.startswith("[")]
+    assert len(done) == 3 and done[-1].startswith("[3/3] ") and "failures: 1" in done[-1]
+    timeline = json.loads((out / ".batch" / "timeline.json").read_text())
+    assert timeline["jobs"] == 2 and len(timeline["grades"]) == 3
     good = results(out, "alvarezana_1001")
     assert good["extra_data"]["grader_fault"] is False and good["score"] > 5
     assert results(out, "chenchloe_1003")["score"] < good["score"]
@@ -264,6 +275,9 @@ def test_rerun_regrades_nothing_then_only_the_changed_one(small_batch: dict) -> 
     proc = batch(*args)
     assert proc.returncode == 0, proc.stderr
     assert "0 graded now, 3 unchanged" in proc.stdout
+    assert proc.stdout.splitlines()[0] == (
+        "grader batch: nothing to grade: all 3 submission(s) unchanged since the last run "
+        "(same content, rubric and options)")
     assert {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/results.json")} == before
     # Change one submission: only it is graded again.
     f = small_batch["dl"] / "chenchloe_1003_5003_cylinder_node.py"
@@ -281,6 +295,178 @@ def test_bad_arguments_exit_2(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     proc = batch(str(tmp_path / "empty"), "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "no submissions" in proc.stderr
+
+
+def test_jobs_planned_on_cpus_and_memory() -> None:
+    from grader.batch.plan import BATCH_OWN_MB, JOB_MEMORY_MB, plan_jobs
+    from grader.container import MB, ContainerLimits
+
+    def box(mb: int | None, cpus: float) -> ContainerLimits:
+        return ContainerLimits(memory_bytes=mb and mb * MB, cpus=cpus,
+                               machine_memory_bytes=24 * 1024 * MB, machine_cpus=8, cgroup="v1")
+
+    four = box(4096, 4)
+    plan = plan_jobs(four, None, 30)
+    assert (plan.jobs, plan.fits) == (2, 2)  # 4 CPUs, but memory for 2
+    assert plan.memory_mb == (4096 - BATCH_OWN_MB) // 2 and plan.cpus == 2
+    assert "4 CPU(s) and 4096 MB memory (cgroup v1) fit 2" in plan.describe()
+    with pytest.raises(ValueError, match="--jobs 4 does not fit.*use --jobs 2"):
+        plan_jobs(four, 4, 30)
+    forced = plan_jobs(four, 4, 30, force=True)
+    assert forced.forced and forced.jobs == 4 and forced.memory_mb == (4096 - BATCH_OWN_MB) // 4
+    assert forced.memory_mb < JOB_MEMORY_MB and "--force" in forced.describe()
+    assert plan_jobs(box(2048, 1), None, 30).jobs == 1
+    assert plan_jobs(box(768, 0.5), None, 30).jobs == 1  # never none
+    assert plan_jobs(box(None, 8), None, 3).jobs == 3  # no more than there is to grade
+    # Room for more than the CPUs: grades waiting on another's timing leave their CPU free.
+    big = plan_jobs(box(None, 2), None, 30)
+    assert (big.jobs, big.most, big.memory_mb) == (2, 4, (24 * 1024 - BATCH_OWN_MB) // 4)
+    assert "up to 4 side by side while some wait" in big.describe()
+    assert plan_jobs(four, None, 30).most == 2  # the memory fits two
+    # Each job's worker is planned on its share, not on the whole container.
+    share = four.share(plan.memory_mb, plan.cpus)
+    assert share.memory_mb == plan.memory_mb and share.worker_memory_mb(3072) < four.worker_memory_mb(
+        3072)
+
+
+def test_a_grade_waiting_on_anothers_timing_leaves_its_cpu(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from grader.batch.plan import plan_jobs
+    from grader.batch.runner import Job, _room
+    from grader.container import MB, ContainerLimits
+
+    lim = ContainerLimits(memory_bytes=None, cpus=2, machine_memory_bytes=24 * 1024 * MB,
+                          machine_cpus=2)
+    plan = plan_jobs(lim, None, 30)
+
+    def job(pid: int) -> Job:
+        return Job(sub=None, sha256="", key="", out=tmp_path, proc=SimpleNamespace(pid=pid))
+
+    running = [job(101), job(102)]
+    assert not _room(plan, running, tmp_path)  # two at work on two CPUs
+    (tmp_path / "turn-101").touch()  # waits for its timing turn: its CPU is free
+    assert _room(plan, running, tmp_path)
+    running += [job(103)]
+    (tmp_path / "held-102").touch()
+    assert _room(plan, running, tmp_path)
+    running += [job(104)]
+    assert not _room(plan, running, tmp_path)  # four side by side: the most the plan allows
+
+
+def test_jobs_that_do_not_fit_are_refused(tmp_path: Path) -> None:
+    dl = write_canvas_folder(tmp_path / "dl", ["good"])
+    proc = batch(str(dl), "--out", str(tmp_path / "o"), "--jobs", "4096")
+    assert proc.returncode == 2
+    assert "--jobs 4096 does not fit" in proc.stderr and "use --jobs " in proc.stderr
+    assert not list((tmp_path / "o").glob("*/results.json"))
+    assert batch(str(dl), "--out", str(tmp_path / "o"), "--jobs", "x").returncode == 2
+    assert batch(str(dl), "--out", str(tmp_path / "o"), "--shard", "4/3").returncode == 2
+
+
+def test_partition_is_balanced_and_the_same_every_time(tmp_path: Path) -> None:
+    from grader.batch.shards import partition, submission_bytes
+
+    (tmp_path / "in").mkdir()
+    for i, size in enumerate([900, 100, 500, 500, 300, 700, 200, 50]):
+        (tmp_path / "in" / f"s{i}.py").write_text("x" * size)
+    subs = collect_submissions(tmp_path / "in", tmp_path / "w")
+    parts = partition(subs, 3)
+    assert sorted(s.key for p in parts for s in p) == sorted(s.key for s in subs)
+    totals = [sum(submission_bytes(s.path) for s in p) for p in parts]
+    assert max(totals) - min(totals) <= 900
+    again = partition(list(reversed(subs)), 3)
+    assert [[s.key for s in p] for p in again] == [[s.key for s in p] for p in parts]
+
+
+def test_merge_refuses_what_is_not_a_whole_split(tmp_path: Path) -> None:
+    (tmp_path / "a" / ".batch").mkdir(parents=True)
+    (tmp_path / "a" / ".batch" / "shard.json").write_text(
+        json.dumps({"shard": [1, 2], "total": 1, "submissions": []}))
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "batch", "merge",
+                           str(tmp_path / "a"), "--out", str(tmp_path / "m")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "parts 2/2 are missing" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "batch", "merge",
+                           str(tmp_path), "--out", str(tmp_path / "m")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not the output of a grader batch" in proc.stderr
+
+
+SHARD_CLASS = ["good", "renamed", "failing", "crashing", "syntax", "multi"]
+
+
+@pytest.mark.slow
+def test_three_shards_merged_are_one_batch(tmp_path: Path) -> None:
+    """Three shards graded by separate processes (as a Slurm array would), then merged, give
+    the grades, summary, per-student scores and similarity of one batch of the same class."""
+    dl = write_canvas_folder(tmp_path / "dl", SHARD_CLASS)
+    rubric = small_rubric(tmp_path / "small.yaml")
+    roster = write_roster(tmp_path / "roster.csv")
+    common = ["--rubric", str(rubric), "--roster", str(roster), "--assignment-id", "777",
+              "--timeout", "60", "--quick"]
+    cli = [sys.executable, "-m", "grader.cli", "batch", str(dl)]
+    shards = [subprocess.Popen([*cli, "--out", str(tmp_path / f"part{k}"), "--shard", f"{k}/3",
+                                "--jobs", "1", *common],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+              for k in (1, 2, 3)]
+    whole = subprocess.run([*cli, "--out", str(tmp_path / "whole"), "--jobs", "1", *common],
+                           capture_output=True, text=True, timeout=400)
+    assert whole.returncode == 0, whole.stderr
+    keys = []
+    for k, p in enumerate(shards, 1):
+        stdout, stderr = p.communicate(timeout=400)
+        assert p.returncode == 0, stderr
+        assert f"(part {k}/3: 2 of 6)" in stdout.splitlines()[0]
+        keys += [d.parent.name for d in (tmp_path / f"part{k}").glob("*/results.json")]
+    assert sorted(keys) == sorted(d.parent.name for d in (tmp_path / "whole").glob(
+        "*/results.json")) and len(keys) == 6
+    merged = tmp_path / "merged"
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "batch", "merge",
+                           *(str(tmp_path / f"part{k}") for k in (3, 1, 2)), "--out", str(merged),
+                           "--rubric", str(rubric), "--assignment-id", "777"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "6 submissions: 6 graded" in proc.stdout
+    w = tmp_path / "whole"
+    assert (merged / "grades.csv").read_text() == (w / "grades.csv").read_text()
+    assert (merged / "summary.csv").read_text() == (w / "summary.csv").read_text()
+    for key in keys:
+        assert results(merged, key)["score"] == results(w, key)["score"], key
+        assert [t["score"] for t in results(merged, key)["tests"]] == [
+            t["score"] for t in results(w, key)["tests"]], key
+        assert (merged / key / "report.html").is_file()
+    # Similarity across the parts: the same pairs as one batch finds (good, renamed, multi
+    # share the reference's code, and no two of them are in one part).
+    assert (merged / "similarity.html").read_text() == (w / "similarity.html").read_text()
+    assert "bakerben_1002" in (merged / "similarity.html").read_text()
+    index = (merged / "index.html").read_text()
+    assert all(f'href="{key}/report.html"' in index for key in keys)
+
+
+@pytest.mark.slow
+def test_auto_jobs_in_a_2gb_1cpu_cgroup(cgroup_factory, tmp_path: Path) -> None:
+    """In a 2 GB / 1-CPU cgroup, --jobs auto plans one job, says so first, and every
+    submission gets a result."""
+    dl = write_canvas_folder(tmp_path / "dl", ["good", "failing", "hanging"])
+    rubric = small_rubric(tmp_path / "small.yaml")
+    mem, cpu = cgroup_factory(2048, 1.0)
+    out = tmp_path / "out"
+
+    def join() -> None:
+        for d in (mem, cpu):
+            (d / "cgroup.procs").write_text(str(os.getpid()))
+
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "batch", str(dl), "--out",
+                           str(out), "--rubric", str(rubric), "--timeout", "12", "--quick"],
+                          capture_output=True, text=True, timeout=400, preexec_fn=join)
+    assert proc.returncode == 0, proc.stderr
+    first = proc.stdout.splitlines()[0]
+    assert first.startswith("grader batch: 1 job(s) side by side: 1 CPU(s) and 2048 MB memory (cgroup v1)")
+    assert f"each grade gets {2048 - 128} MB" in first and "up to" not in first
+    assert len(list(out.glob("*/results.json"))) == 3
+    assert "3 submissions: 2 graded, 0 grader faults, 1 timed out" in proc.stdout
+    assert (mem / "memory.oom_control").read_text().count("oom_kill 0") == 1
 
 
 @pytest.mark.slow
@@ -314,7 +500,7 @@ def test_canvas_zip_of_nine(tmp_path: Path) -> None:
     roster = write_roster(tmp_path / "roster.csv")
     out = tmp_path / "out"
     proc = batch(str(dl), "--out", str(out), "--rubric", str(rubric), "--roster", str(roster),
-                 "--jobs", "2", "--timeout", "30", "--assignment-id", "777")
+                 "--jobs", "2", "--force", "--timeout", "30", "--assignment-id", "777")
     assert proc.returncode == 0, proc.stderr
     rows = {r["key"]: r for r in csv.DictReader((out / "summary.csv").open(encoding="utf-8"))}
     assert len(rows) == 9
@@ -374,17 +560,24 @@ class _Tty:
         pass
 
 
-def test_progress_on_a_terminal_only() -> None:
-    from grader.batch.runner import _Progress
+def test_progress_live_on_a_terminal_plain_lines_otherwise() -> None:
+    from grader.batch.display import BatchDisplay
 
     tty = _Tty(True)
-    p = _Progress(tty, 3)
-    p.finished("alice", "graded")
-    p.finished("bob", "timed_out")
+    p = BatchDisplay(tty, 3)
+    p.show(["alice", "bob"])
+    p.finished("alice", "graded", 40.0)
+    p.finished("bob", "timed_out", 60.0)
     p.show(["carol"])
-    assert "bob: timed_out" in tty.text and "[2/3] running: carol  failures: 1" in tty.text
+    p.close()
+    assert "bob: timed_out" in tty.text and "2/3" in tty.text
+    assert "running: carol  failures: 1" in tty.text and "left ~" in tty.text
+    assert "\x1b[K" not in tty.text.replace("\x1b[2K", "")  # drawn by rich, not by hand
     pipe = _Tty(False)
-    p = _Progress(pipe, 3)
-    p.finished("bob", "timed_out")
-    p.show(["carol"])
-    assert pipe.text == ""
+    p = BatchDisplay(pipe, 3)
+    p.show(["alice", "bob"])
+    p.finished("bob", "timed_out", 60.0)
+    p.close()
+    assert pipe.text.startswith("[1/3] bob: timed_out (60 s); running: alice  failures: 1")
+    assert "\x1b" not in pipe.text and pipe.text.count("\n") == 1
+    assert "elapsed 0:00  left ~0:00" in pipe.text

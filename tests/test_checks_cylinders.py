@@ -9,12 +9,20 @@ import pytest
 from test_checks_planes import context, cylinder_marker, delete_all, frame_run, scene
 
 from grader.checks.cylinders import (
+    DEFAULTS,
     PROBE_CENTER,
+    CylinderMeasurement,
+    RecordingMatches,
+    Tally,
     cylinder_f1,
     cylinder_probe_input,
     cylinder_probes,
+    cylinder_verdict,
+    measure_bias,
+    measure_cylinders,
 )
 from grader.checks.matching import assign, cylinder_detections
+from grader.checks.steps import ProbeSummary
 from grader.evidence import MarkerData, ProbeResult, StudentError
 
 PARAMS = {
@@ -107,17 +115,22 @@ def test_ineligible_truth_is_neither_hit_nor_false_positive() -> None:
     assert res.details["detections"] == 2 and res.details["truth"] == 2
 
 
-def test_bias_one_radius_toward_the_camera_is_named() -> None:
-    frames = _frames(3)
+def _toward(frames, off: float):
+    """Markers ``off`` toward the camera from every truth centre."""
     runs = []
     for ft in frames:
         ms = [delete_all()]
         for i, c in enumerate(ft.truth.cylinders):
             x, z = c.center[0], c.center[2]
             d = math.hypot(x, z)
-            ms.append(cylinder_marker(x - c.radius * x / d, z - c.radius * z / d, c.radius, mid=i))
+            ms.append(cylinder_marker(x - off * x / d, z - off * z / d, c.radius, mid=i))
         runs.append(frame_run(ft, markers=ms))
-    res = cylinder_f1(context(frames, runs), PARAMS)
+    return runs
+
+
+def test_bias_one_radius_toward_the_camera_is_named() -> None:
+    frames = _frames(3)
+    res = cylinder_f1(context(frames, _toward(frames, 0.055)), PARAMS)  # one radius
     assert "toward the camera" in res.output and "about one radius" in res.output
     assert "5.5 cm" in res.output
     assert res.details["bias"]["bias"] == "one_radius"
@@ -126,15 +139,7 @@ def test_bias_one_radius_toward_the_camera_is_named() -> None:
 
 def test_bias_visible_mean_is_named() -> None:
     frames = _frames(3)
-    runs = []
-    for ft in frames:
-        ms = [delete_all()]
-        for i, c in enumerate(ft.truth.cylinders):
-            x, z = c.center[0], c.center[2]
-            d, off = math.hypot(x, z), 2 * c.radius / math.pi
-            ms.append(cylinder_marker(x - off * x / d, z - off * z / d, c.radius, mid=i))
-        runs.append(frame_run(ft, markers=ms))
-    res = cylinder_f1(context(frames, runs), PARAMS)
+    res = cylinder_f1(context(frames, _toward(frames, 2 * 0.055 / math.pi)), PARAMS)
     assert "2r/π" in res.output
     assert res.details["bias"]["bias"] == "visible_mean"
 
@@ -251,3 +256,74 @@ def test_recording_without_truth_is_skipped() -> None:
     ft.truth = None
     res = cylinder_f1(context([ft], [frame_run(ft)]), PARAMS)
     assert res.score == 0.0 and "no truth frames" in res.output and res.review
+
+
+# ----------------------------------------------------------------------------- measure, verdict
+
+
+def test_measure_counts_half_weight_matches_and_false_positives() -> None:
+    frames = _frames(2)
+    runs = [
+        frame_run(ft, markers=_exact(ft, dx=0.045) + [cylinder_marker(0.8, 0.5, mid=9)])
+        for ft in frames
+    ]
+    m = measure_cylinders(context(frames, runs), {**DEFAULTS, **PARAMS})
+    assert not m.problem and m.published
+    (c,) = m.counts
+    assert (c.full, c.half, c.zero, c.misses, c.false_positives) == (0, 4, 0, 0, 2)
+    assert (m.total.tp, m.total.detections, m.total.truth) == (2.0, 6, 4)
+    assert m.total.f1 == pytest.approx(0.4)
+    assert m.median_errors == pytest.approx((0.045, 0.0), abs=1e-3)
+    v = cylinder_verdict(m, {**DEFAULTS, **PARAMS})
+    assert v.judged and v.score == pytest.approx(round(5 * 0.4 / 0.9, 4))
+
+
+def _tallied(tp: float, detections: int, truth: int) -> CylinderMeasurement:
+    return CylinderMeasurement(
+        ProbeSummary("", {}, [], []),
+        recordings=[RecordingMatches("rec", "viz/detections")],
+        total=Tally(tp, detections, truth),
+    )
+
+
+def test_verdict_scales_f1_against_f1_for_full() -> None:
+    p = {**DEFAULTS, "points": 5.0}
+    assert cylinder_verdict(_tallied(9, 10, 10), p).score == 5.0  # F1 0.9: full
+    assert cylinder_verdict(_tallied(4.5, 10, 10), p).score == pytest.approx(2.5)
+    assert cylinder_verdict(_tallied(4.5, 10, 10), {**p, "f1_for_full": 0.45}).score == 5.0
+    assert cylinder_verdict(_tallied(0, 0, 0), {**p, "f1_for_full": 0.0}).score == 5.0
+    assert cylinder_verdict(_tallied(3, 4, 4), {**p, "points": 2}).max_score == 2.0
+
+
+def test_verdict_is_zero_and_unjudged_without_a_run_or_recordings() -> None:
+    ran_not = CylinderMeasurement(ProbeSummary("", {}, [], []), "The node never ran.")
+    none = CylinderMeasurement(ProbeSummary("", {}, [], []))
+    for m in (ran_not, none):
+        v = cylinder_verdict(m, DEFAULTS)
+        assert (v.score, v.max_score, v.judged, v.bias_named) == (0.0, 5.0, False, False)
+
+
+def test_bias_is_measured_and_named_above_its_fraction() -> None:
+    frames = _frames(3)
+    ctx = context(frames, _toward(frames, 0.055))
+    m = measure_cylinders(ctx, {**DEFAULTS, **PARAMS})
+    b = m.bias
+    assert b.matches == 6 and b.fraction == 1.0 and b.kind == "one_radius"
+    assert b.median_toward == pytest.approx(0.055, abs=2e-3)
+    assert cylinder_verdict(m, {**DEFAULTS, **PARAMS}).bias_named
+    assert not cylinder_verdict(m, {**DEFAULTS, "bias_fraction": 1.01}).bias_named
+    assert b.info(False) == {
+        "matches": 6,
+        "mean_toward_camera": round(b.mean_toward, 4),
+        "fraction_toward_camera": 1.0,
+    }
+    off = 2 * 0.055 / math.pi
+    assert measure_bias(
+        measure_cylinders(context(frames, _toward(frames, off)), DEFAULTS).recordings[0].frames,
+        0.015,
+    ).kind == "visible_mean"
+    # 1 cm toward the camera is under the 1.5 cm offset: not one match counts.
+    near = measure_cylinders(context(frames, _toward(frames, 0.01)), DEFAULTS)
+    assert near.bias.fraction == 0.0
+    assert not cylinder_verdict(near, DEFAULTS).bias_named
+    assert measure_bias([], 0.015).info(True) == {"matches": 0}

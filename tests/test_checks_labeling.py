@@ -9,17 +9,30 @@ import numpy as np
 import pytest
 from test_checks_planes import context, cylinder_marker, delete_all, frame_run, scene
 
+from grader.checks.cylinders import RecordingMatches
 from grader.checks.labeling import (
     HSV_ARRAYS,
+    HSV_DEFAULTS,
     HSV_MATRIX,
     HSV_SCALAR,
+    LABEL_DEFAULTS,
+    PINK_DEFAULTS,
+    LabelledMatch,
+    LabelMeasurement,
+    PinkMeasurement,
     color_labels,
     hsv_probe_colors,
     hsv_probes,
+    hsv_verdict,
+    label_verdict,
+    measure_hsv,
+    measure_labels,
+    measure_pink,
     pink,
+    pink_verdict,
     rgb_to_hsv,
 )
-from grader.checks.matching import color_of_rgb, name_color, read_label
+from grader.checks.matching import Detection, color_of_rgb, name_color, read_label
 from grader.evidence import MarkerData, ProbeResult, StudentError
 
 HSV_PARAMS = {"samples": 1000, "hue_tolerance_deg": 0.5, "sv_tolerance": 0.005}
@@ -326,7 +339,8 @@ def test_every_check_scores_zero_when_the_node_never_imported(check_id) -> None:
     import grader.checks.labeling  # noqa: F401
     import grader.checks.planes  # noqa: F401
     from grader.checks.base import REGISTRY, CheckContext
-    from grader.evidence import RecordingTruth, RunEvidence
+    from grader.evidence import RunEvidence
+    from grader.recordings.decoded import RecordingTruth
 
     err = StudentError("exception", "SyntaxError: invalid syntax", "src/pkg/node.py", 12)
     ctx = CheckContext(
@@ -406,3 +420,130 @@ def test_grey_marker_with_a_doubtful_text_is_still_reviewed() -> None:
     assert "names blue, red" in note
     plain = cylinder_marker(0.3, 1.3, color=(0.5, 0.5, 0.5, 1.0), text="cyl_3")
     assert read_label(plain, [])[3] is False
+
+
+# ----------------------------------------------------------------------------- measure, verdict
+
+
+def test_measure_labels_counts_the_right_and_wrong_labels() -> None:
+    def lab(i, c):
+        color = COLORS["green"] if c.color == "blue" else COLORS[c.color]  # blue read as green
+        return [cylinder_marker(c.center[0], c.center[2], mid=i, color=color)]
+
+    m = measure_labels(_label_frames(lab), {**LABEL_DEFAULTS, **LABEL_PARAMS})
+    assert (len(m.matches), m.correct, m.doubtful_wrong) == (6, 4, [])
+    wrong = [lm for lm in m.matches if not lm.correct]
+    assert [(lm.frame, lm.truth, lm.detection.label) for lm in wrong] == [
+        (0, "blue", "green"),
+        (1, "blue", "green"),
+    ]
+    v = label_verdict(m, {**LABEL_DEFAULTS, **LABEL_PARAMS})
+    assert v.judged and v.score == pytest.approx(round(2.0 * (4 / 6) / 0.9, 4))
+    assert v.favourable is None
+    assert label_verdict(m, {**LABEL_DEFAULTS, "accuracy_for_full": 0.6}).score == 2.0
+
+
+def _labelled(truths: list[str], labels: list[str | None], ambiguous: bool = False):
+    dets = [
+        Detection(0.0, 0.0, 1.0, 0.055, "viz/detections", "", i, "", (1.0, 0.0, 0.0, 1.0),
+                  label=lb, ambiguous=ambiguous)
+        for i, lb in enumerate(labels)
+    ]
+    return LabelMeasurement(
+        recordings=[RecordingMatches("rec", "viz/detections")],
+        matches=[LabelledMatch("rec", i, t, d) for i, (t, d) in enumerate(zip(truths, dets, strict=True))],
+    )
+
+
+def test_label_verdict_reads_doubtful_wrong_labels_in_the_students_favour() -> None:
+    p = {**LABEL_DEFAULTS, "points": 2.0}
+    doubtful = _labelled(["red", "red"], ["red", None], ambiguous=True)
+    v = label_verdict(doubtful, p)
+    assert v.score == pytest.approx(round(2.0 * 0.5 / 0.9, 4)) and v.favourable == 2.0
+    sure = _labelled(["red", "red"], ["red", None])
+    assert label_verdict(sure, p).favourable is None
+    # Already full marks: reading the doubtful label the other way changes nothing.
+    full = _labelled(["red"] * 10, ["red"] * 9 + [None], ambiguous=True)
+    assert label_verdict(full, p).score == 2.0 and label_verdict(full, p).favourable is None
+    for m in (LabelMeasurement("The node never ran."), LabelMeasurement(),
+              _labelled([], [])):
+        v = label_verdict(m, p)
+        assert (v.score, v.max_score, v.judged) == (0.0, 2.0, False)
+
+
+def test_measure_pink_counts_frames_matches_and_other_labels() -> None:
+    m = measure_pink(_pink_ctx(2), {**PINK_DEFAULTS, **PINK_PARAMS})
+    assert (m.frames_with_pink, len(m.matches), m.labelled) == (4, 4, 2)
+    assert m.others == {"red": 2} and m.doubtful == [] and m.failed_frames == 0
+    v = pink_verdict(m, {**PINK_DEFAULTS, **PINK_PARAMS})
+    assert (v.score, v.earned) == (0.0, False)
+    assert pink_verdict(m, {**PINK_DEFAULTS, "fraction": 0.5}).earned  # 50% >= 50%
+    m3 = measure_pink(_pink_ctx(3), {**PINK_DEFAULTS, **PINK_PARAMS})
+    v3 = pink_verdict(m3, {**PINK_DEFAULTS, **PINK_PARAMS, "points": 2})
+    assert (v3.score, v3.max_score, v3.earned) == (2.0, 2.0, True)
+
+
+def test_pink_verdict_without_a_match_is_no_bonus() -> None:
+    frames = [scene([("pink", 0.3, 1.3)], seed=0)]
+    unseen = measure_pink(context(frames, [frame_run(frames[0])]), PINK_DEFAULTS)
+    assert (unseen.frames_with_pink, unseen.matches) == (1, [])
+    for m in (unseen, PinkMeasurement("The node never ran."), PinkMeasurement()):
+        v = pink_verdict(m, PINK_DEFAULTS)
+        assert (v.score, v.max_score, v.earned) == (0.0, 1.0, False)
+
+
+def _hsv_measured(vals, name: str = HSV_SCALAR, **kw):
+    return measure_hsv(_hsv_ctx(vals, name, **kw), {**HSV_DEFAULTS, **HSV_PARAMS})
+
+
+def test_measure_hsv_keeps_the_probe_that_agrees_most() -> None:
+    rgb = _colors()
+    good = np.array([skeleton_rgb_to_hsv(*c) for c in rgb], dtype=float)
+    half = good.copy()
+    half[::2, 2] += 0.5  # V off on every other colour
+    ctx = _hsv_ctx(half.tolist())
+    ctx.run.probes[HSV_MATRIX] = ProbeResult(HSV_MATRIX, "rgb_to_hsv", True, good)
+    ctx.run.probes[HSV_ARRAYS] = ProbeResult(HSV_ARRAYS, "rgb_to_hsv", True, [1.0, 2.0])
+    m = measure_hsv(ctx, {**HSV_DEFAULTS, **HSV_PARAMS})
+    assert m.samples == 1000 and m.used
+    assert m.best is not None and m.best.probe == HSV_MATRIX
+    assert m.best.agreement.fraction == 1.0
+    assert m.tried == [
+        f"{HSV_ARRAYS} (rgb_to_hsv): returned something that is not 1000 (h, s, v) triples"
+    ]
+    v = hsv_verdict(m, {**HSV_DEFAULTS, **HSV_PARAMS})
+    assert (v.score, v.agrees, v.seed_fault, v.scaled_255) == (1.0, True, False, False)
+    ctx.run.probes.pop(HSV_MATRIX)
+    m = measure_hsv(ctx, {**HSV_DEFAULTS, **HSV_PARAMS})
+    assert m.best.probe == HSV_SCALAR and m.best.agreement.fraction == 0.5
+    assert hsv_verdict(m, {**HSV_DEFAULTS, "agree_fraction": 0.5}).score == 1.0
+    assert hsv_verdict(m, HSV_DEFAULTS).score == 0.0
+
+
+def test_hsv_verdict_needs_the_node_to_label_with_it() -> None:
+    vals = [skeleton_rgb_to_hsv(*c) for c in _colors()]
+    m = _hsv_measured(vals, used=False)
+    assert not m.used and m.best.agreement.fraction == 1.0
+    v = hsv_verdict(m, HSV_DEFAULTS)
+    assert (v.score, v.max_score, v.agrees) == (0.0, 1.0, True)
+    v = hsv_verdict(_hsv_measured(vals), {**HSV_DEFAULTS, "points": 2})
+    assert (v.score, v.max_score) == (2.0, 2.0)
+
+
+def test_hsv_verdict_names_input_in_0_255_and_a_seed_mismatch() -> None:
+    # Written for 0-255 input: V is 255 times too small (H and S are right).
+    scaled = [(h, s, v / 255.0) for h, s, v in (skeleton_rgb_to_hsv(*c) for c in _colors())]
+    v = hsv_verdict(_hsv_measured(scaled), HSV_DEFAULTS)
+    assert not v.agrees and v.scaled_255 and not v.seed_fault
+    other_seed = [skeleton_rgb_to_hsv(*c) for c in hsv_probe_colors(999, 1000)]
+    m = _hsv_measured(other_seed)
+    assert m.best.agreement.agree[:18].all() and m.best.seeded_fraction() < 0.5
+    v = hsv_verdict(m, HSV_DEFAULTS)
+    assert v.seed_fault and not v.scaled_255 and v.score == 0.0
+
+
+def test_hsv_verdict_without_a_readable_probe_is_zero() -> None:
+    m = _hsv_measured(None, ok=False)
+    assert m.best is None and m.tried == ["rgb_to_hsv (rgb_to_hsv): failed"]
+    v = hsv_verdict(m, HSV_DEFAULTS)
+    assert (v.score, v.max_score, v.agrees) == (0.0, 1.0, False)

@@ -6,18 +6,29 @@ import numpy as np
 import pytest
 
 from grader.checks.base import CheckContext
-from grader.checks.planes import plane_probe_input, plane_probes, plane_removal
+from grader.checks.planes import (
+    DEFAULTS,
+    FrameOutcome,
+    PlaneMeasurement,
+    RecordingOutcomes,
+    frame_verdict,
+    measure_planes,
+    plane_probe_input,
+    plane_probes,
+    plane_removal,
+    plane_verdict,
+)
+from grader.checks.steps import ProbeSummary
 from grader.evidence import (
     FrameRun,
-    FrameTruth,
     MarkerData,
     ProbeResult,
     PublishedCloud,
     RecordingRun,
-    RecordingTruth,
     RunEvidence,
     StudentError,
 )
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.model import Cloud
 from grader.recordings.truth import Cylinder, Plane, TruthFrame
 
@@ -398,7 +409,8 @@ def test_rendered_wall_scene_right_and_wrong_ransac() -> None:
 def test_truth_cells_and_the_box_copy_shortcut_agree_with_the_set_tests(tmp_path) -> None:
     """Stored truth cells read back equal; the box's own rows are judged as the sets judge them."""
     from grader.checks import planes as P
-    from grader.checks.common import input_box, input_match
+    from grader.checks.common import input_match
+    from grader.geometry import input_box
     from grader.recordings.derivedcache import FrameStore
 
     params = {**P.DEFAULTS, **PARAMS}
@@ -424,3 +436,55 @@ def test_truth_cells_and_the_box_copy_shortcut_agree_with_the_set_tests(tmp_path
         P._measure(measured, want, pi, ci, pcells, params)
         assert (short.removed, short.kept, short.wall_kept, short.per_plane) == (
             measured.removed, measured.kept, measured.wall_kept, measured.per_plane)
+
+
+# ----------------------------------------------------------------------------- measure, verdict
+
+
+def test_frame_verdict_holds_each_share_to_its_fraction() -> None:
+    p = {**DEFAULTS, **PARAMS}
+
+    def judged(**shares):
+        v = frame_verdict(FrameOutcome(0, True, **shares), p)
+        return v.removed_ok, v.wall_ok, v.kept_ok, v.passed
+
+    assert judged(removed=0.95, kept=0.9, wall_kept=0.5) == (True, True, True, True)
+    assert judged(removed=0.89, kept=0.95) == (False, True, True, False)
+    assert judged(removed=0.95, kept=0.89) == (True, True, False, False)
+    assert judged(removed=0.2, wall_kept=0.1) == (False, False, True, False)
+    assert judged() == (True, True, True, True)  # nothing to judge on this frame
+    v = frame_verdict(FrameOutcome(0, True, removed=0.8), {**p, "removed_fraction": 0.75})
+    assert v.passed and v.removed_fraction == 0.75
+
+
+def test_measure_planes_reads_the_named_stage_and_counts_frames() -> None:
+    frames = [scene(seed=i, index=i) for i in range(3)]
+    runs = []
+    for i, ft in enumerate(frames):
+        box = voxel(ft.cloud.xyz[in_box(ft.cloud.xyz)].astype(float))
+        after = good_removal(ft) if i < 2 else box  # the last frame leaves the floor in
+        runs.append(frame_run(ft, [published("pipeline/stage0_box", box),
+                                   published("pipeline/stage1_no_planes", after)]))
+    m = measure_planes(context(frames, runs), {**DEFAULTS, **PARAMS})
+    (r,) = m.recordings
+    assert r.topic == "pipeline/stage1_no_planes"
+    assert r.topics == {"pipeline/stage0_box": 0, "pipeline/stage1_no_planes": 2}
+    assert (m.passed, m.frames, r.skipped, r.ran) == (2, 3, 0, True)
+    ok, _, left_in = r.outcomes
+    assert ok.removed >= 0.9 and ok.kept >= 0.9
+    assert left_in.removed < 0.1 and not left_in.passed
+    assert plane_verdict(m, {**DEFAULTS, **PARAMS}).score == 2.0
+    assert plane_verdict(m, {**DEFAULTS, "points": 1.5}).score == 1.0
+
+
+def test_plane_verdict_is_zero_and_unjudged_without_a_run_or_frames() -> None:
+    probe = ProbeSummary("", {}, [], [])
+    for m in (PlaneMeasurement(probe, "The node never ran."), PlaneMeasurement(probe),
+              PlaneMeasurement(probe, recordings=[RecordingOutcomes("rec", None, [])])):
+        v = plane_verdict(m, DEFAULTS)
+        assert (v.score, v.max_score, v.judged) == (0.0, 3.0, False)
+    m = PlaneMeasurement(probe, recordings=[
+        RecordingOutcomes("rec", "t", [FrameOutcome(0, True), FrameOutcome(1, False),
+                                       FrameOutcome(2, False)])
+    ])
+    assert plane_verdict(m, DEFAULTS).score == 1.0

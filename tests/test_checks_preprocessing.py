@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from evidence_factory import context, cylinder_marker, frame_run, frame_truth, published
 
-from grader.checks.common import SKELETON_BOX, in_box
+from grader.checks.common import SKELETON_BOX
 from grader.checks.preprocessing import (
     _probe_points,
     check_box_filter,
@@ -14,6 +14,7 @@ from grader.checks.preprocessing import (
     check_voxel_grid,
 )
 from grader.evidence import ProbeResult, RecordingRun
+from grader.geometry import in_box
 
 CFG = {"cfg": {"box_min": [-1.0, -0.6, 0.2], "box_max": [1.0, 0.6, 2.0], "voxel_size": 0.02}}
 
@@ -140,6 +141,56 @@ def test_lag_verdict_rests_on_the_cost_relative_to_the_reference():
                 "timing:x", [frame_run(i, seconds=ref * machine) for i in range(8)], 8)
             got.add(check_lag(ctx, {}).score)
         assert len(got) == 1, (base, ref, got)
+
+
+def test_lag_adds_the_modelled_checks_after_scaling():
+    """Humble's element checks, charged at the rubric's rate, are the nominal machine's
+    seconds: added to the scaled measured cost, not scaled themselves, and said first."""
+    ctx = _timing_ctx(0.6)  # 0.3 s on the nominal machine: the reference takes 0.3 s here
+    ctx.timing_params.update(reference_nominal_seconds=0.15, humble_check_ns_per_element=100.0)
+    ctx.reference_timing = RecordingRun(
+        "timing:x", [frame_run(i, seconds=0.3) for i in range(8)], 8)
+    _set(ctx, checked=15_000_000)  # 15 MB a frame at 100 ns: 1.5 s
+    res = check_lag(ctx, {})
+    # 0.3 + 1.5 = 1.8 s a frame: half (1.44 s within the band is still half). Scaling the
+    # modelled part too (0.3 + 0.75) or leaving it out would give the full point.
+    assert res.score == 0.5
+    assert res.details["modelled"] == [pytest.approx(1.5)] * 8
+    lines = res.output.splitlines()
+    assert lines[0].startswith("Measured: your callback's own work") and "600 ms" in lines[0]
+    assert lines[1].startswith("Modelled: 15.0 MB a frame") and "1500 ms" in lines[1]
+    assert lines[2].startswith("Fix: assign an array.array('B')")
+    assert "median with the modelled time added 1800 ms, 12.0 times the reference's" in res.output
+    assert "At --rate 0.5 a cloud arrives" in res.output
+    # the same frames under Jazzy's setters: nothing checked, nothing charged
+    _set(ctx, checked=0)
+    assert check_lag(ctx, {}).score == 1.0
+
+
+def test_lag_grades_of_one_median_get_one_verdict():
+    """The playback runs each frame at the median cost of the frames that ended alike: a grade
+    whose frames spread around the same median (its slow frames slower, its fast ones faster)
+    gets the verdict of one whose frames all cost the median. Replayed frame by frame, the
+    spread one lost the edge (its mean is 1.29 s, not 1.27 s)."""
+    def lag(costs):
+        ctx = _timing_ctx(1.0)
+        for f, c in zip(ctx.run.recordings["timing:x"].frames, costs):
+            f.seconds = f.cpu_seconds = c
+        return check_lag(ctx, {})
+
+    even = lag([1.27] * 8)
+    spread = lag([1.0, 1.0, 1.0, 1.27, 1.27, 1.6, 1.6, 1.6])
+    assert even.score == spread.score == 1.0 and "On the edge" in spread.output
+    assert spread.details["seconds"]["typical"] == [pytest.approx(1.27)] * 8
+    # A node that returns early on some clouds keeps both costs: like frames share a median.
+    ctx = _timing_ctx(1.0)
+    frames = ctx.run.recordings["timing:x"].frames
+    for f in frames[::2]:
+        f.markers, f.publishes = [], []
+        f.seconds = f.cpu_seconds = 0.01
+    res = check_lag(ctx, {})
+    assert res.details["groups"][:2] == ["silent", "answered"]
+    assert res.details["seconds"]["typical"][:2] == [pytest.approx(0.01), pytest.approx(1.0)]
 
 
 def _set(ctx, **kw):

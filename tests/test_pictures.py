@@ -13,14 +13,15 @@ import pytest
 from PIL import Image, ImageDraw
 from report_cases import build
 
-from grader.evidence import FrameTruth
 from grader.pages import write_pages
 from grader.pictures.camera import fit_camera
 from grader.pictures.frames import encode, graded_overlay, run_pictures, truth_overlay
 from grader.pictures.overlay import Outline, silhouette
+from grader.recordings.decoded import FrameTruth
 from grader.recordings.labels import label_points
 from grader.recordings.model import OAKD_FRAME, Cloud
-from grader.recordings.scenes import CX, CY, FX, FY, build_scene, poses, render
+from grader.recordings.room import CX, CY, FX, FY
+from grader.recordings.scenes import build_scene, poses, render
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = 20261212

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from grader.checks.common import held, row_keys, sorted_unique
-from grader.evidence import FrameTruth, RecordingTruth
+from grader.checks.common import row_keys
+from grader.geometry import held, sorted_unique
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.labels import label_points
 from grader.recordings.model import Cloud
 from grader.recordings.parsedcache import load_parsed, save_parsed
@@ -174,7 +175,7 @@ def test_label_prefilter_keeps_every_label():
 
 
 def test_parsed_cache_keeps_the_point_index_once_made(tmp_path: Path):
-    from grader.checks.common import frame_index
+    from grader.geometry import frame_index
 
     rng = np.random.default_rng(9)
     xyz = _tricky_cloud(rng)
@@ -273,7 +274,7 @@ def _near_bounds_cloud(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray)
 
 
 def test_in_box_float32_agrees_with_float64_comparison():
-    from grader.checks.common import in_box
+    from grader.geometry import in_box
 
     rng = np.random.default_rng(3)
     # Bounds that float32 cannot hold exactly (0.2, 0.6, 1.1 ...) and one it can (1.0).
@@ -287,7 +288,7 @@ def test_in_box_float32_agrees_with_float64_comparison():
 
 
 def test_input_box_rows_are_the_finite_rows_inside_the_box():
-    from grader.checks.common import finite_input, input_box, input_in_box
+    from grader.geometry import finite_input, input_box, input_in_box
 
     rng = np.random.default_rng(4)
     lo, hi = np.array([-1.0, -0.6, 0.2]), np.array([1.0, 0.6, 2.0])
@@ -325,7 +326,7 @@ def test_box_stage_copy_skips_the_search_and_is_exact():
 
 def test_voxel_occupancy_dense_and_keyed_agree_with_sorted_keys(monkeypatch):
     from grader.checks import preprocessing as P
-    from grader.checks.common import cell_keys, in_sorted
+    from grader.geometry import cell_keys, in_sorted
 
     rng = np.random.default_rng(6)
     src = rng.uniform([-1, -0.6, 0.2], [1, 0.6, 2.0], (30000, 3))
@@ -373,7 +374,7 @@ def test_report_colour_rows_pick_the_points_the_whole_cloud_test_picks():
 
 def test_voxel_occupancy_and_box_rows_read_back_from_the_derived_store(tmp_path: Path):
     from grader.checks import preprocessing as P
-    from grader.checks.common import input_box
+    from grader.geometry import input_box
     from grader.recordings.derivedcache import FrameStore
 
     rng = np.random.default_rng(9)
@@ -409,8 +410,9 @@ def test_box_first_match_agrees_with_a_whole_cloud_search():
     Includes float64 rows just inside a face whose float32 rounding (the bits compared) is an
     input row just outside it, rows exactly on faces, and input rows outside the box.
     """
-    from grader.checks.common import BoxMatch, input_box, input_in_box, input_match
+    from grader.checks.common import BoxMatch, input_match
     from grader.evidence import PublishedCloud
+    from grader.geometry import input_box, input_in_box
 
     rng = np.random.default_rng(17)
     xyz = _tricky_cloud(rng)

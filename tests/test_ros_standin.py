@@ -631,3 +631,117 @@ def test_ensure_init_lets_a_students_main_init_once() -> None:
         print(json.dumps(second))
     """)
     assert out == "Context.init() must only be called once"
+
+
+def test_sequence_checks_agree_with_humbles_loop_and_count_what_they_spare() -> None:
+    # Humble's generated setter, written out: every element's type, then every element's range,
+    # one Python step each. The stand-in's fast checks must agree on every value, with rosidl's
+    # text, and count the elements a fast check spared (charged at the rubric's rate).
+    out = run("""
+        import array, math
+        import numpy as np
+        from collections.abc import Sequence, Set
+        from collections import UserList
+        import _ros_msg
+        from sensor_msgs.msg import PointCloud2, PointField, LaserScan, JointState, Imu
+        from nav_msgs.msg import OccupancyGrid
+
+        class MyInt(int):
+            pass
+
+        def humble(kind, value):
+            if not (isinstance(value, (Sequence, Set, UserList)) and not isinstance(value, str)):
+                return False
+            if kind in ('uint8', 'int8'):
+                lo, hi = (0, 255) if kind == 'uint8' else (-128, 127)
+                return all(isinstance(v, int) for v in value) and all(lo <= v <= hi for v in value)
+            if kind in ('float32', 'float64'):
+                mx = 3.402823466e38 if kind == 'float32' else 1.7976931348623157e308
+                return (all(isinstance(v, float) for v in value)
+                        and all(not (v < -mx or v > mx) or math.isinf(v) for v in value))
+            if kind == 'string':
+                return all(isinstance(v, str) for v in value)
+            return all(isinstance(v, kind) for v in value)
+
+        fields = {'uint8': (PointCloud2, 'data'), 'int8': (OccupancyGrid, 'data'),
+                  'float32': (LaserScan, 'ranges'), 'float64': (JointState, 'position'),
+                  'string': (JointState, 'name'), PointField: (PointCloud2, 'fields')}
+        nan, inf = float('nan'), float('inf')
+        values = [b'', b'\\x00\\xff' * 10, bytearray(b'\\x80\\x7f'), memoryview(b'\\x01\\x02'),
+                  memoryview(b'\\x01\\x02\\x03\\x04').cast('f'), memoryview(b'\\xff').cast('b'),
+                  [], [0, 255, True], [0, 256], [-1], [-128, 127], [MyInt(3)], [np.uint8(3)],
+                  (1, 2), {1, 2}, UserList([1, 2]), [1.0], [1.0, nan, inf, -inf], [3.5e38],
+                  [-3.5e38], [1e308], [np.float64(1.0)], [np.float32(1.0)], ['a', 'b'],
+                  ['a', b'b'], [PointField()], [PointField(), 1], 'abc', np.zeros(3),
+                  [1, 'x'], [None]]
+        rows = []
+        for kind, (cls, name) in fields.items():
+            for value in values:
+                msg = cls()
+                _ros_msg.CHECKED.clear()
+                try:
+                    setattr(msg, name, value)
+                    got = None
+                except AssertionError as e:
+                    got = str(e)
+                rows.append([str(kind), repr(value)[:40], humble(kind, value), got,
+                             _ros_msg.CHECKED.get('setters', 0),
+                             len(value) if hasattr(value, '__len__') else -1])
+        # a fixed-size float64[9] field and a 3 MB bytes value
+        _ros_msg.CHECKED.clear()
+        Imu().orientation_covariance = [0.0] * 9
+        nine = _ros_msg.CHECKED.get('setters', 0)
+        _ros_msg.CHECKED.clear()
+        PointCloud2().data = bytes(3_000_000)
+        print(json.dumps({'rows': rows, 'nine': nine, 'big': _ros_msg.CHECKED.get('setters', 0)}))
+    """)
+    counted = {}
+    for kind, value, ok, err, checked, n in out["rows"]:
+        assert (err is None) == ok, (kind, value, err)
+        if err is not None:
+            assert "field must be a set or sequence and each value" in err, err
+        assert checked in ((0, n) if ok else (0,)), (kind, value, checked)
+        counted[kind, value] = checked
+    # the fast checks spare the common forms; an int subclass takes Humble's own loop (timed)
+    assert counted["uint8", repr(b"\x00\xff" * 10)[:40]] == 20
+    assert counted["uint8", "[0, 255, True]"] == 3 and counted["uint8", "[3]"] == 0
+    assert counted["float32", "[1.0, nan, inf, -inf]"] == 4
+    assert out["nine"] == 9 and out["big"] == 3_000_000
+
+
+@pytest.mark.parametrize("distro", ["humble", "jazzy"])
+def test_create_cloud_takes_point_step_as_the_distro_does(distro: str) -> None:
+    # Jazzy's create_cloud(header, fields, points, point_step=None) pads each point; Humble's
+    # has three parameters, so a fourth is a TypeError there.
+    out = run(f"""
+        import os
+        os.environ['ROS_DISTRO'] = {distro!r}
+        import inspect
+        import numpy as np
+        import sensor_msgs_py.point_cloud2 as pc2
+        from sensor_msgs.msg import PointField
+        from std_msgs.msg import Header
+        fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                  for i, n in enumerate('xyz')]
+        pts = np.ones((5, 3), dtype=np.float32)
+        res = {{'params': list(inspect.signature(pc2.create_cloud).parameters)}}
+        for how, call in (('positional', lambda: pc2.create_cloud(Header(), fields, pts, 16)),
+                          ('keyword', lambda: pc2.create_cloud(Header(), fields, pts,
+                                                               point_step=16))):
+            try:
+                c = call()
+                res[how] = [c.point_step, c.row_step, len(c.data)]
+            except TypeError as e:
+                res[how] = str(e)
+        plain = pc2.create_cloud(Header(), fields, pts)
+        res['plain'] = [plain.point_step, len(plain.data)]
+        print(json.dumps(res))
+    """)
+    assert out["plain"] == [12, 60]
+    if distro == "jazzy":
+        assert out["params"] == ["header", "fields", "points", "point_step"]
+        assert out["positional"] == out["keyword"] == [16, 80, 80]
+    else:
+        assert out["params"] == ["header", "fields", "points"]
+        assert out["positional"] == "create_cloud() takes 3 positional arguments but 4 were given"
+        assert out["keyword"] == "create_cloud() got an unexpected keyword argument 'point_step'"

@@ -199,3 +199,35 @@ def test_the_plan_rests_on_the_cpu_measure_not_the_load() -> None:
                                    FrameRun(1, 0, True, 0.3, 1.2)], 2)
     assert timing_speed(fast) == pytest.approx((0.5 + 0.3) / 2)
     assert timing_speed(None) is None and timing_speed(RecordingRun("t", [], 2)) is None
+
+
+def test_the_plan_counts_the_modelled_checks_as_the_lag_check_does() -> None:
+    """A bytes-publishing node's setter checks are counted, not run: the plan still charges
+    them (elements x the rubric's rate), so it judges the frames it did when they were run."""
+    frames = [FrameRun(i, 0, True, seconds=0.3, cpu_seconds=0.3, checked=14_000_000)
+              for i in range(3)]
+    rec = RecordingRun("timing", frames, 3)
+    assert timing_speed(rec) == pytest.approx(0.3)
+    assert timing_speed(rec, 60e-9) == pytest.approx(0.3 + 0.84)
+
+
+def test_a_hung_frame_is_no_speed_and_the_hang_bound_rests_on_the_node() -> None:
+    """A timing frame stopped as a hang says how long the limit was, not how fast the node is:
+    it is left out of the plan's speed, and a node that hung on every timing frame is planned
+    as hung (the recordings' hang bound at the floor, not five times the limit)."""
+    from grader.evidence import StudentError
+    from grader.sampling import HANG_FLOOR_SECONDS, hang_seconds, hung_on_timing
+
+    stuck = FrameRun(1, 0, False, seconds=120.0, error=StudentError("timeout", "did not finish"))
+    mixed = RecordingRun("timing", [FrameRun(0, 0, True, 0.2, 0.2), stuck,
+                                    FrameRun(2, 0, True, 0.3, 0.3), stuck], 4)
+    assert timing_speed(mixed) == pytest.approx(0.25) and not hung_on_timing(mixed)
+    every = RecordingRun("timing", [stuck], 4)
+    assert timing_speed(every) is None and hung_on_timing(every)
+    crashed = RecordingRun("timing", [FrameRun(0, 0, False, 0.1, 0.1,
+                                               error=StudentError("exception", "boom"))], 4)
+    assert not hung_on_timing(crashed) and not hung_on_timing(None)
+    assert hang_seconds(0.25, 120.0) == HANG_FLOOR_SECONDS  # not the rubric's 120 s
+    assert hang_seconds(10.0, 120.0) == 50.0  # five times a slow node's own time
+    assert hang_seconds(None, 120.0) == HANG_FLOOR_SECONDS
+    assert hang_seconds(0.25, 5.0) == 5.0  # a rubric's shorter limit holds

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from grader.recordings import RecordingError, scenes
+from grader.recordings import RecordingError, room, scenes
 from grader.recordings.model import OAKD_FRAME
 
 
@@ -77,8 +77,8 @@ def test_floor_truth_and_organized_projection():
     grid = r.xyz.reshape(r.height, r.width, 3)
     v, u = np.nonzero(np.isfinite(grid[..., 2]))
     p = grid[v, u]
-    assert np.allclose(p[:, 0] / p[:, 2] * scenes.FX / 4 + scenes.CX / 4, u, atol=1e-3)
-    assert np.allclose(p[:, 1] / p[:, 2] * scenes.FY / 4 + scenes.CY / 4, v, atol=1e-3)
+    assert np.allclose(p[:, 0] / p[:, 2] * room.FX / 4 + room.CX / 4, u, atol=1e-3)
+    assert np.allclose(p[:, 1] / p[:, 2] * room.FY / 4 + room.CY / 4, v, atol=1e-3)
     # z is quantized to 1 mm, like a uint16 depth image.
     z = p[:, 2].astype(np.float64) * 1000
     assert np.abs(z - np.round(z)).max() < 2e-3
@@ -155,18 +155,18 @@ def test_mean_hsv_of_each_cylinder_is_in_its_band(name):
             continue  # slivers behind another cylinder: colour is mostly the neighbours'
         m = r.valid() & (r.surface == r.cylinder_surface[k])
         h, s, v = mean_hsv(r.rgb[m])
-        (h0, h1), (s0, s1), (v0, v1) = scenes.HSV_BANDS[cyl.color]
+        (h0, h1), (s0, s1), (v0, v1) = room.HSV_BANDS[cyl.color]
         assert h0 <= h <= h1 and s0 <= s <= s1 and v0 <= v <= v1, (cyl.color, h, s, v)
         if cyl.color == "pink":
-            (rh0, rh1), (rs0, rs1), _ = scenes.HSV_BANDS["red"]
+            (rh0, rh1), (rs0, rs1), _ = room.HSV_BANDS["red"]
             assert not (rh0 <= h <= rh1) and not (rs0 <= s <= rs1)
         checked += 1
     assert checked >= 1
 
 
 def test_pink_band_does_not_overlap_red():
-    (ph0, ph1), (ps0, ps1), _ = scenes.HSV_BANDS["pink"]
-    (rh0, rh1), (rs0, rs1), _ = scenes.HSV_BANDS["red"]
+    (ph0, ph1), (ps0, ps1), _ = room.HSV_BANDS["pink"]
+    (rh0, rh1), (rs0, rs1), _ = room.HSV_BANDS["red"]
     assert ph1 < rh0 and ps0 > rs1
 
 
@@ -184,7 +184,7 @@ def test_stress_scene_geometry():
     pair = scenes.build_scene("stress_close_pair", 1).cylinders
     assert abs(np.hypot(pair[0].x - pair[1].x, pair[0].z - pair[1].z) - 0.15) < 1e-9
     far = sorted(c.z for c in scenes.build_scene("stress_far", 1).cylinders)
-    assert far[0] < 2.0 - 0.2 and far[1] - scenes.RADIUS > 2.0
+    assert far[0] < 2.0 - 0.2 and far[1] - room.RADIUS > 2.0
     r = frame0("stress_wall", step=4)
     counts = {
         p.kind: int((r.valid() & (r.surface == s)).sum())

@@ -64,7 +64,8 @@ def _batch(sb: H.Sandbox, names: list[tuple[str, str, str]], jobs: int = 2,
             shutil.move(str(built.path), str(inp / label))
     victim = (inp / VICTIM / "cylinder_node.py").read_bytes()
     cmd = [sys.executable, "-m", "grader.cli", "batch", str(inp), "--out", str(out), "--jobs",
-           str(jobs), "--rubric", str(sb.rubric), "--bags", str(sb.bags), "--no-similarity"]
+           str(jobs), "--force", "--rubric", str(sb.rubric), "--bags", str(sb.bags),
+           "--no-similarity"]  # --force: the same jobs on a machine they do not fit
     env = H.env_for(sb, tmp)
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from grader import spill
-from grader.evidence import FrameTruth
+from grader.recordings.decoded import FrameTruth
 from grader.recordings.model import Cloud
 from grader.spill import Spill, SpillDict, is_mapped, spilling
 

@@ -66,6 +66,16 @@ variants:
       on any machine.
     scores: {lag: 0}
     output: {lag: [backlog grows]}
+  slow_bytes_setter:
+    why: >
+      The reference with its stage clouds' data assigned as bytes: Humble's setter checks each
+      byte in Python, about 5.4 MB a 1280x720 timing frame. The stand-in counts them and the lag
+      check charges them at the rubric's 180 ns an element (about 0.97 s) on top of the node's
+      own work scaled by the reference's (about 0.15 s): about 1.12 s a frame, over the full
+      point's 1.02 s and inside the edge band's 1.28 s on every machine (the measured part would
+      have to double), so the full point on the edge, the same in every grade. The lag section
+      says what was modelled and the fix.
+    output: {lag: ["Modelled: ", "Fix: assign an array.array('B')", "On the edge"]}
   bug_python_normals:
     why: >
       One SVD per voxel in a Python loop: about 5,000 voxels per frame is a few tenths of a

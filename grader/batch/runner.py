@@ -19,6 +19,7 @@ from typing import Any, TextIO
 
 from grader.batch import BatchError
 from grader.batch.canvas import Submission, collect_submissions, load_roster
+from grader.batch.display import BatchDisplay
 from grader.batch.gradebook import (
     FAULT,
     GRADED,
@@ -27,6 +28,8 @@ from grader.batch.gradebook import (
     write_grades_csv,
     write_summary_csv,
 )
+from grader.batch.plan import JobPlan, plan_jobs
+from grader.batch.shards import partition, write_shard
 from grader.batch.state import Manifest, job_key, submission_sha256
 from grader.results import fault_results, write_results
 from grader.rubric import Rubric, RubricError, load_rubric, rubric_fingerprint
@@ -51,7 +54,9 @@ class BatchOptions:
     input: Path
     out: Path
     rubric: Rubric
-    jobs: int = 2
+    jobs: int | None = None  # None: as many as fit (grader.batch.plan)
+    force: bool = False  # run ``jobs`` even when they do not fit
+    shard: tuple[int, int] | None = None  # (K, N): grade only the K-th of N parts
     timeout: float | None = None
     bags: Path | None = None
     quick: bool = False  # the bundled 320x180 recordings instead of the 1280x720 default
@@ -61,7 +66,9 @@ class BatchOptions:
     similarity: bool = True
     frame_cache: Path | None = None  # default: the user cache's frames/ (shared by batches)
     shared_frames: bool = True  # False: each child decodes into its own cache (for the bench)
-    stream: TextIO | None = None  # progress; shown only on a terminal
+    stream: TextIO | None = None  # progress: live on a terminal, a line a grade otherwise
+    say: Any = None  # called with the plan's line before grading (default: print to stdout)
+    limits: Any = None  # grader.container.ContainerLimits; default: read from the cgroup
 
 
 @dataclass
@@ -77,6 +84,7 @@ class Job:
     log: Any = None
     private_cache: Path | None = None
     held: float = 0.0  # seconds it waited for other grades' timing: not its own time
+    ended: float = 0.0
 
 
 @dataclass
@@ -87,6 +95,7 @@ class BatchResult:
     graded: list[str] = field(default_factory=list)  # keys graded in this run
     skipped: list[str] = field(default_factory=list)  # unchanged since the last run
     seconds: float = 0.0
+    plan: JobPlan | None = None  # None: nothing was left to grade
 
 
 # -- the process tree -------------------------------------------------------------------------
@@ -204,39 +213,6 @@ def _fallback_report(out: Path, doc: dict[str, Any]) -> None:
 # -- the batch ------------------------------------------------------------------------------
 
 
-class _Progress:
-    def __init__(self, stream: TextIO | None, total: int):
-        self.stream = stream or sys.stderr
-        try:
-            self.on = self.stream.isatty()
-        except (AttributeError, ValueError):
-            self.on = False
-        self.total = total
-        self.done = 0
-        self.failures = 0
-
-    def show(self, running: list[str]) -> None:
-        if not self.on:
-            return
-        cur = ", ".join(running[:4]) + (" …" if len(running) > 4 else "")
-        self.stream.write(
-            f"\r\033[K[{self.done}/{self.total}] running: {cur or '-'}  failures: {self.failures}"
-        )
-        self.stream.flush()
-
-    def finished(self, key: str, status: str) -> None:
-        self.done += 1
-        if status != GRADED:
-            self.failures += 1
-            if self.on:
-                self.stream.write(f"\r\033[K  {key}: {status}\n")
-
-    def close(self) -> None:
-        if self.on:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
-
-
 def _frame_root(opts: BatchOptions) -> Path:
     from grader.resources import cache_dir
 
@@ -273,10 +249,12 @@ def prewarm_frames(opts: BatchOptions, root: Path) -> list[str]:
     return notes
 
 
-def _command(opts: BatchOptions, job: Job, frames: Path, forbid: list[Path]) -> list[str]:
+def _command(opts: BatchOptions, job: Job, frames: Path, forbid: list[Path],
+             plan: JobPlan) -> list[str]:
     cmd = [sys.executable, "-m", "grader.cli", "run", str(job.sub.path), "--out", str(job.out),
            "--rubric", str(opts.rubric.path), "--frame-cache", str(frames),
-           "--label", job.sub.key]
+           "--label", job.sub.key, "--share-memory-mb", str(plan.memory_mb),
+           "--share-cpus", f"{plan.cpus:g}"]
     if opts.bags:
         cmd += ["--bags", str(opts.bags)]
     if opts.quick:
@@ -290,7 +268,8 @@ def _hold_dir(opts: BatchOptions) -> Path:
     return opts.out.resolve() / ".batch" / "hold"
 
 
-def _start(opts: BatchOptions, job: Job, frames_root: Path, forbid: list[Path]) -> None:
+def _start(opts: BatchOptions, job: Job, frames_root: Path, forbid: list[Path],
+           plan: JobPlan) -> None:
     if job.out.exists():
         shutil.rmtree(job.out)  # a stale result must never pass for this run's
     job.out.mkdir(parents=True)
@@ -301,12 +280,12 @@ def _start(opts: BatchOptions, job: Job, frames_root: Path, forbid: list[Path]) 
         frames = job.private_cache
     job.log = (opts.out / ".batch" / "logs" / f"{job.sub.key}.log").open("wb")
     env = dict(os.environ)
-    if opts.jobs > 1:
+    if plan.jobs > 1:
         # Side by side, each grade's timing has the batch's workers wait (grader.sandbox.hold).
         env[HOLD_ENV] = str(_hold_dir(opts))
     job.started = time.monotonic()
     job.proc = subprocess.Popen(
-        _command(opts, job, frames, forbid), stdin=subprocess.DEVNULL, stdout=job.log,
+        _command(opts, job, frames, forbid, plan), stdin=subprocess.DEVNULL, stdout=job.log,
         stderr=subprocess.STDOUT, start_new_session=True, env=env,
     )
 
@@ -336,7 +315,7 @@ def _finish(opts: BatchOptions, job: Job, timed_out: bool, limit: float) -> dict
 
 
 def run_batch(opts: BatchOptions) -> BatchResult:
-    """Grade every submission in ``opts.input`` and write the class outputs.
+    """Grade every submission in ``opts.input`` (or its shard's part) and write the outputs.
 
     Args:
         opts: The options.
@@ -345,7 +324,7 @@ def run_batch(opts: BatchOptions) -> BatchResult:
         What was graded, skipped and the outcome of each submission.
 
     Raises:
-        BatchError: INPUT or the roster cannot be read.
+        BatchError: INPUT or the roster cannot be read, or ``--jobs`` does not fit.
     """
     t0 = time.monotonic()
     out = opts.out.resolve()
@@ -358,6 +337,10 @@ def run_batch(opts: BatchOptions) -> BatchResult:
     subs = collect_submissions(opts.input, work, roster)
     if not subs:
         raise BatchError(f"{opts.input}: no submissions found")
+    total = len(subs)
+    if opts.shard is not None:
+        subs = partition(subs, opts.shard[1])[opts.shard[0] - 1]
+    write_shard(out, opts.shard, subs, total)
     fp = rubric_fingerprint(opts.rubric)
     options = {"bags": str(opts.bags.resolve()) if opts.bags else None}
     if opts.quick:  # only when set, so a manifest from before --quick existed still matches
@@ -373,22 +356,69 @@ def run_batch(opts: BatchOptions) -> BatchResult:
             result.skipped.append(sub.key)
         else:
             jobs.append(job)
+    say = opts.say or (lambda line: print(line, flush=True))
+    part = f" (part {opts.shard[0]}/{opts.shard[1]}: {len(subs)} of {total})" if opts.shard else ""
+    if jobs:
+        from grader.container import read_limits
+
+        try:
+            result.plan = plan_jobs(opts.limits or read_limits(), opts.jobs, len(jobs),
+                                    opts.force)
+        except ValueError as exc:
+            raise BatchError(str(exc)) from exc
+        say(f"{result.plan.describe()}; {len(jobs)} to grade{part}, "
+            f"{len(result.skipped)} unchanged")
+        _grade_jobs(opts, jobs, result, manifest, fp, limit, work)
+    else:
+        say(f"grader batch: nothing to grade{part}: all {len(subs)} submission(s) unchanged "
+            "since the last run (same content, rubric and options)")
+    for sub in subs:
+        try:
+            doc = json.loads((out / sub.key / "results.json").read_text("utf-8"))
+        except (OSError, ValueError):
+            continue
+        result.outcomes.append(Outcome(sub, doc))
+    write_outputs(opts, result)
+    result.seconds = time.monotonic() - t0
+    return result
+
+
+def _room(plan: JobPlan, running: list[Job], hold_dir: Path) -> bool:
+    """Whether another grade may start: fewer than ``plan.jobs`` at work, and fewer than
+    ``plan.most`` side by side in all.
+
+    A grade waiting on another's timing (its worker held between frames, or its own timing
+    waiting for the turn) uses no CPU: the bench saw a grade whose import failed wait 199 s
+    for its turn, its slot idle. Another grade may use that CPU meanwhile; its worker is held
+    too whenever a grade times its node.
+    """
+    at_work = sum(1 for j in running if not waiting(hold_dir, j.proc.pid))
+    return at_work < plan.jobs and len(running) < max(plan.jobs, plan.most)
+
+
+def _grade_jobs(opts: BatchOptions, jobs: list[Job], result: BatchResult, manifest: Manifest,
+                fp: str, limit: float, work: Path) -> None:
+    """Run the children, ``result.plan.jobs`` at a time; record each in the manifest and
+    the batch's timeline (``.batch/timeline.json``: when each slot was taken and let go)."""
+    out, plan = opts.out, result.plan
     frames_root = _frame_root(opts)
-    if jobs and opts.shared_frames:
+    if opts.shared_frames:
         for note in prewarm_frames(opts, frames_root):
             print(f"grader batch: frame cache: {note}", file=sys.stderr)
     # The student's worker may read none of the other submissions nor the batch's outputs.
     forbid = [opts.input.resolve(), work, out]
-    progress = _Progress(opts.stream, len(jobs))
+    display = BatchDisplay(opts.stream, len(jobs))
     pending, running = list(jobs), []
     hold_dir = _hold_dir(opts)
+    t_start = time.monotonic()
+    timeline: list[dict[str, Any]] = []
     try:
         while pending or running:
-            while pending and len(running) < max(1, opts.jobs):
+            while pending and _room(plan, running, hold_dir):
                 job = pending.pop(0)
-                _start(opts, job, frames_root, forbid)
+                _start(opts, job, frames_root, forbid, plan)
                 running.append(job)
-            progress.show([j.sub.key for j in running])
+            display.show([j.sub.key for j in running])
             tick = time.monotonic()
             time.sleep(POLL)
             for job in list(running):
@@ -401,28 +431,27 @@ def run_batch(opts: BatchOptions) -> BatchResult:
                     kill_tree(job.proc.pid)
                     job.proc.wait()
                 doc = _finish(opts, job, over and job.proc.returncode not in (0, 3), limit)
+                job.ended = time.monotonic()
                 running.remove(job)
                 status = Outcome(job.sub, doc).status
                 manifest.record(job.sub.key, {"job_key": job.key, "sha256": job.sha256,
                                               "rubric": fp, "status": status,
                                               "score": doc.get("score"),
-                                              "seconds": round(time.monotonic() - job.started, 2)})
+                                              "seconds": round(job.ended - job.started, 2)})
+                timeline.append({"key": job.sub.key, "status": status,
+                                 "start": round(job.started - t_start, 2),
+                                 "end": round(job.ended - t_start, 2),
+                                 "held": round(job.held, 2)})
                 result.graded.append(job.sub.key)
-                progress.finished(job.sub.key, status)
+                display.finished(job.sub.key, status, job.ended - job.started)
     finally:
         for job in running:  # interrupted: stop the children, keep what finished
             if job.proc is not None and job.proc.poll() is None:
                 kill_tree(job.proc.pid)
-        progress.close()
-    for sub in subs:
-        try:
-            doc = json.loads((out / sub.key / "results.json").read_text("utf-8"))
-        except (OSError, ValueError):
-            continue
-        result.outcomes.append(Outcome(sub, doc))
-    write_outputs(opts, result)
-    result.seconds = time.monotonic() - t0
-    return result
+        display.close()
+        doc = {"jobs": plan.jobs, "plan": plan.describe(),
+               "wall": round(time.monotonic() - t_start, 2), "grades": timeline}
+        (out / ".batch" / "timeline.json").write_text(json.dumps(doc, indent=1), "utf-8")
 
 
 def _checkoff_sheets(opts: BatchOptions, outcomes: list[Outcome]) -> str | None:
@@ -447,8 +476,17 @@ def _checkoff_sheets(opts: BatchOptions, outcomes: list[Outcome]) -> str | None:
     return f"{failed} checkoff sheet(s) failed" if failed else None
 
 
-def write_outputs(opts: BatchOptions, result: BatchResult) -> None:
-    """Write ``grades.csv``, ``summary.csv``, ``index.html``, ``similarity.html`` and sheets."""
+def write_outputs(opts: BatchOptions, result: BatchResult, sources: dict[str, str] | None = None,
+                  sheets: bool = True) -> None:
+    """Write ``grades.csv``, ``summary.csv``, ``index.html``, ``similarity.html`` and sheets.
+
+    Args:
+        opts: The batch's options (its output folder, rubric, Canvas assignment).
+        result: The outcomes.
+        sources: The submissions' source text by key (a merge of shards; default: read from
+            each submission).
+        sheets: Write each graded submission's checkoff sheet (a merge keeps its parts').
+    """
     from grader.batch.index import write_index
 
     out = opts.out
@@ -456,7 +494,7 @@ def write_outputs(opts: BatchOptions, result: BatchResult) -> None:
     write_grades_csv(out / "grades.csv", result.outcomes, opts.rubric, opts.assignment_name,
                      opts.assignment_id)
     write_summary_csv(out / "summary.csv", result.outcomes, opts.rubric)
-    why = _checkoff_sheets(opts, result.outcomes)
+    why = _checkoff_sheets(opts, result.outcomes) if sheets else None
     if why:
         notes.append(f"Checkoff sheets: {why}.")
     sim_path = None
@@ -464,15 +502,42 @@ def write_outputs(opts: BatchOptions, result: BatchResult) -> None:
         try:
             from grader.batch.similarity import write_similarity
 
-            sim_path = write_similarity(out, [o.sub for o in result.outcomes])
+            sim_path = write_similarity(out, [o.sub for o in result.outcomes], sources)
         except Exception as exc:  # noqa: BLE001 - grades matter more than the similarity page
             notes.append(f"Similarity not computed: {type(exc).__name__}: {exc}")
     write_index(out / "index.html", result.outcomes, opts.rubric,
                 similarity=sim_path.name if sim_path else None, notes=notes)
 
 
+def parse_jobs(text: str) -> int | None:
+    """``--jobs``: ``auto`` (None) or a positive number.
+
+    Raises:
+        ValueError: Neither.
+    """
+    if str(text).strip().lower() == "auto":
+        return None
+    n = int(text)
+    if n < 1:
+        raise ValueError(text)
+    return n
+
+
+def _print_counts(res: BatchResult, out: Path) -> None:
+    counts = {GRADED: 0, FAULT: 0, TIMED_OUT: 0}
+    for o in res.outcomes:
+        counts[o.status] += 1
+    print(
+        f"{len(res.outcomes)} submissions: {counts[GRADED]} graded, {counts[FAULT]} grader "
+        f"faults, {counts[TIMED_OUT]} timed out; {len(res.graded)} graded now, "
+        f"{len(res.skipped)} unchanged; {res.seconds:.1f} s\nindex: {out / 'index.html'}"
+    )
+
+
 def cli_batch(args: argparse.Namespace) -> int:
-    """``grader batch INPUT --out DIR [--jobs N] [--timeout S] [--roster CSV] ...``."""
+    """``grader batch INPUT --out DIR [--jobs auto|N] [--force] [--shard K/N] ...``."""
+    from grader.batch.shards import parse_shard
+
     src = Path(args.input)
     if not src.exists():
         print(f"grader batch: {src}: no such file or folder", file=sys.stderr)
@@ -480,8 +545,19 @@ def cli_batch(args: argparse.Namespace) -> int:
     if args.bags and not Path(args.bags).is_dir():
         print(f"grader batch: --bags {args.bags}: not a folder", file=sys.stderr)
         return EXIT_USAGE
-    if args.jobs < 1 or (args.timeout is not None and args.timeout <= 0):
+    try:
+        jobs = parse_jobs(args.jobs)
+    except ValueError:
+        print(f"grader batch: --jobs {args.jobs}: expected auto or a positive number",
+              file=sys.stderr)
+        return EXIT_USAGE
+    if args.timeout is not None and args.timeout <= 0:
         print("grader batch: --jobs and --timeout must be positive", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        shard = parse_shard(args.shard) if args.shard else None
+    except ValueError as exc:
+        print(f"grader batch: {exc}", file=sys.stderr)
         return EXIT_USAGE
     try:
         rubric = load_rubric(args.rubric)
@@ -489,7 +565,8 @@ def cli_batch(args: argparse.Namespace) -> int:
         print(f"grader batch: {exc}", file=sys.stderr)
         return EXIT_USAGE
     opts = BatchOptions(
-        input=src, out=Path(args.out), rubric=rubric, jobs=args.jobs, timeout=args.timeout,
+        input=src, out=Path(args.out), rubric=rubric, jobs=jobs, force=bool(args.force),
+        shard=shard, timeout=args.timeout,
         bags=Path(args.bags) if args.bags else None,
         quick=bool(getattr(args, "quick", False)),
         roster=Path(args.roster) if args.roster else None,
@@ -513,12 +590,69 @@ def cli_batch(args: argparse.Namespace) -> int:
         return int(getattr(exc, "code", 130) or 130)
     finally:
         signal.signal(signal.SIGTERM, old)
-    counts = {GRADED: 0, FAULT: 0, TIMED_OUT: 0}
-    for o in res.outcomes:
-        counts[o.status] += 1
-    print(
-        f"{len(res.outcomes)} submissions: {counts[GRADED]} graded, {counts[FAULT]} grader "
-        f"faults, {counts[TIMED_OUT]} timed out; {len(res.graded)} graded now, "
-        f"{len(res.skipped)} unchanged; {res.seconds:.1f} s\nindex: {opts.out / 'index.html'}"
-    )
+    _print_counts(res, opts.out)
+    return EXIT_OK
+
+
+def merge_parts(dirs: list[Path], opts: BatchOptions) -> BatchResult:
+    """Combine shards' outputs into one batch's: every student's folder, and the class's
+    ``grades.csv``, ``summary.csv``, ``index.html`` and ``similarity.html`` (across all parts).
+
+    Args:
+        dirs: The parts' output folders (``grader batch ... --shard K/N``), all N of them.
+        opts: The merged batch's options (``input`` unused).
+
+    Returns:
+        The merged outcomes (nothing graded).
+
+    Raises:
+        BatchError: The folders are not the N parts of one split, or graded with another
+            rubric than ``opts.rubric``.
+    """
+    from grader.batch.shards import copy_part_results, read_parts
+
+    t0 = time.monotonic()
+    opts.out = opts.out.resolve()
+    parts, sources = read_parts(dirs)
+    fp = rubric_fingerprint(opts.rubric)
+    result = BatchResult(outcomes=[])
+    for part, sub in parts:
+        entry = Manifest(part / ".batch" / "manifest.json").entries.get(sub.key) or {}
+        if entry.get("rubric") not in (None, fp):
+            raise BatchError(f"{part}: {sub.key} was graded with another rubric than "
+                             f"{opts.rubric.path}")
+        if part != opts.out:
+            copy_part_results(part, sub.key, opts.out)
+        try:
+            doc = json.loads((opts.out / sub.key / "results.json").read_text("utf-8"))
+        except (OSError, ValueError) as exc:
+            raise BatchError(f"{part}: {sub.key} has no readable results.json ({exc}); grade "
+                             "that part again") from exc
+        result.outcomes.append(Outcome(sub, doc))
+        result.skipped.append(sub.key)
+    write_outputs(opts, result, sources=sources, sheets=False)
+    result.seconds = time.monotonic() - t0
+    return result
+
+
+def cli_merge(args: argparse.Namespace) -> int:
+    """``grader batch merge DIR1 DIR2 ... --out DIR``."""
+    try:
+        rubric = load_rubric(args.rubric)
+    except RubricError as exc:
+        print(f"grader batch merge: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    opts = BatchOptions(input=out, out=out, rubric=rubric,
+                        assignment_id=str(args.assignment_id),
+                        assignment_name=str(args.assignment_name),
+                        similarity=not args.no_similarity)
+    try:
+        res = merge_parts([Path(d) for d in args.parts], opts)
+    except BatchError as exc:
+        print(f"grader batch merge: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"grader batch merge: {len(args.parts)} part(s) merged into {opts.out}")
+    _print_counts(res, opts.out)
     return EXIT_OK

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import zipfile
 from dataclasses import dataclass
@@ -69,6 +70,24 @@ def find_skeleton() -> Path | None:
     return None
 
 
+def _stable_hash(text: str) -> int:
+    return int.from_bytes(hashlib.blake2b(text.encode("utf-8", "surrogatepass"),
+                                          digest_size=8).digest(), "little", signed=True)
+
+
+def _stable_kgram_hashes() -> None:
+    """Have copydetect hash its k-grams the same in every process.
+
+    It hashes them with the built-in ``hash``, salted per process, so which k-grams the
+    winnowing keeps, and the tokens two submissions are found to share, moved from run to run
+    (9000 or 9005 for the same pair): a regrade's page changed, and shards merged could not
+    give the page one batch gives.
+    """
+    from copydetect import utils
+
+    utils.hash = _stable_hash  # the name hashed_kgrams looks up, before the built-in
+
+
 def similar_pairs(
     sources: dict[str, str], skeleton: Path | None
 ) -> tuple[list[Pair], dict[str, object]]:
@@ -84,6 +103,7 @@ def similar_pairs(
     import numpy as np
     from copydetect import CodeFingerprint, compare_files
 
+    _stable_kgram_hashes()
     boiler = np.array([], dtype=np.int64)
     if skeleton is not None:
         hashes = []
@@ -143,18 +163,24 @@ def _pair_page(pair: Pair, fps: dict) -> str:
             f"<p class=warn>{_LABEL}</p><div class=cols>{''.join(cols)}</div>")
 
 
-def write_similarity(out_dir: Path, subs: list[Submission]) -> Path:
+def write_similarity(out_dir: Path, subs: list[Submission],
+                     sources: dict[str, str] | None = None) -> Path:
     """Write ``similarity.html`` and a side-by-side page per listed pair.
 
     Args:
         out_dir: The batch output folder.
         subs: The submissions.
+        sources: Their source text by key, when read already (a merge of shards keeps it,
+            not the submissions); default: read from each submission.
 
     Returns:
         The page's path.
     """
     out_dir = Path(out_dir)
-    sources = {s.key: submission_source(s.path) for s in subs}
+    if sources is None:
+        sources = {s.key: submission_source(s.path) for s in subs}
+    else:
+        sources = {s.key: sources.get(s.key, "") for s in subs}
     skeleton = find_skeleton()
     pairs, fps = similar_pairs(sources, skeleton)
     shown = pairs[:TOP_PAIRS]

@@ -15,7 +15,7 @@ import yaml
 from grader.checkoff import CheckoffError
 from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
 from grader.checkoff.hueband import contains, describe
-from grader.checks.common import input_box
+from grader.geometry import input_box
 from grader.ledger import frame_costs
 from grader.yamlfile import load_yaml
 

@@ -6,7 +6,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from grader.evidence import RecordingRun, RecordingTruth, RunEvidence
+from grader.evidence import RecordingRun, RunEvidence
+from grader.recordings.decoded import RecordingTruth
 
 
 @dataclass

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from grader.checks.base import CheckContext, CheckResult, register
+from grader.checks.common import first_few
 from grader.checks.conventions import pick_probe, probe_seed, read_cylinder_return
 from grader.checks.matching import (
     FrameMatch,
@@ -20,9 +21,11 @@ from grader.checks.matching import (
     pair_frames,
     run_problem,
 )
+from grader.checks.steps import ProbeSummary, Verdict, Words, never_ran, scored
 from grader.evidence import ProbeSpec
 
 CATEGORY = "cylinder_detection"
+NAME = "Cylinders found where they are, with the right radius"
 PROBE_NAME = "find_single_cylinder"
 CYLINDER_METHODS = [
     "find_single_cylinder",
@@ -221,40 +224,86 @@ def frame_notes(rms: list[RecordingMatches]) -> tuple[list[dict[str, Any]], list
     return interp, review
 
 
-def bias_message(frames: list[FrameMatch], params: dict[str, Any]) -> tuple[str, dict[str, Any]]:
-    """Say so when matched centres sit consistently toward the camera (the surface bias)."""
+@dataclass
+class BiasReading:
+    """How far the matched centres sit toward the camera (the surface bias)."""
+
+    matches: int
+    offset: float  # a centre this far toward the camera counts as off
+    mean_toward: float = 0.0
+    fraction: float = 0.0  # share of the matches at least ``offset`` toward the camera
+    median_toward: float = 0.0
+    median_radius: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        """The nearer explanation: ``one_radius`` (the axis on the surface) or ``visible_mean``."""
+        off, r = self.median_toward, self.median_radius
+        return "one_radius" if abs(off - r) <= abs(off - 2 * r / math.pi) else "visible_mean"
+
+    def info(self, named: bool) -> dict[str, Any]:
+        """The report's bias entry; ``bias`` only when the verdict names it."""
+        info: dict[str, Any] = {"matches": self.matches}
+        if self.matches == 0:
+            return info
+        info["mean_toward_camera"] = round(self.mean_toward, 4)
+        info["fraction_toward_camera"] = round(self.fraction, 4)
+        if named:
+            info["bias"] = self.kind
+        return info
+
+
+def measure_bias(frames: list[FrameMatch], offset: float) -> BiasReading:
+    """Measure how far the scored matches' centres sit toward the camera.
+
+    Args:
+        frames: The matched frames.
+        offset: A centre this far toward the camera (m) counts as off.
+
+    Returns:
+        The reading; only ``matches`` and ``offset`` when nothing was matched.
+    """
     toward = np.array([m.toward for fm in frames for m in fm.scored_matches], dtype=float)
     radii = np.array(
         [fm.truth[m.truth].radius for fm in frames for m in fm.scored_matches], dtype=float
     )
-    info: dict[str, Any] = {"matches": int(len(toward))}
     if len(toward) == 0:
-        return "", info
-    info["mean_toward_camera"] = round(float(-toward.mean()), 4)
-    frac = float(np.mean(toward <= -float(params["bias_offset"])))
-    info["fraction_toward_camera"] = round(frac, 4)
-    if len(toward) < 3 or frac < float(params["bias_fraction"]):
-        return "", info
-    off = float(-np.median(toward))
-    r = float(np.median(radii))
-    cm = off * 100
-    if abs(off - r) <= abs(off - 2 * r / math.pi):
-        info["bias"] = "one_radius"
+        return BiasReading(0, offset)
+    return BiasReading(
+        int(len(toward)),
+        offset,
+        float(-toward.mean()),
+        float(np.mean(toward <= -offset)),
+        float(-np.median(toward)),
+        float(np.median(radii)),
+    )
+
+
+def bias_words(b: BiasReading) -> str:
+    """The sentence naming the surface bias and its likelier cause.
+
+    Args:
+        b: The bias as measured (the verdict has named it).
+
+    Returns:
+        The sentence, with the share of the matches off toward the camera.
+    """
+    cm = b.median_toward * 100
+    if b.kind == "one_radius":
         text = (
             f"Your centres sit about {cm:.1f} cm toward the camera — about one radius: the axis is placed "
             "through surface points instead of one radius inward along the normal."
         )
     else:
-        info["bias"] = "visible_mean"
         text = (
             f"Your centres sit about {cm:.1f} cm toward the camera — about 2r/π, the mean of the visible points: "
             "only the near half of a cylinder is seen, so its points' mean is not the axis."
         )
     return (
         text
-        + f" ({frac:.0%} of the matches are off toward the camera by {float(params['bias_offset']) * 100:.1f} cm or more.)",
-        info,
+        + f" ({b.fraction:.0%} of the matches are off toward the camera by {b.offset * 100:.1f} cm or more.)"
     )
+
 
 
 def probe_summary(
@@ -355,6 +404,254 @@ def error_table(rms: list[RecordingMatches]) -> list[dict[str, Any]]:
     return rows
 
 
+@dataclass
+class RecordingCounts:
+    """One recording's scored matches by weight, its misses and false positives."""
+
+    tally: Tally
+    full: int
+    half: int
+    zero: int
+    misses: int
+    false_positives: int
+
+
+def count_recording(rm: RecordingMatches) -> RecordingCounts:
+    """Count one recording's matches by weight (1, 0.5, 0), its misses and false positives.
+
+    Args:
+        rm: The recording's matching on the marker topic read.
+
+    Returns:
+        The counts, with the recording's tally.
+    """
+    weights = [m.weight for fm in rm.frames for m in fm.scored_matches]
+    return RecordingCounts(
+        tally(rm.frames),
+        sum(1 for w in weights if w == 1.0),
+        sum(1 for w in weights if w == 0.5),
+        sum(1 for w in weights if w == 0.0),
+        sum(len(fm.misses) for fm in rm.frames),
+        sum(len(fm.false_positives) for fm in rm.frames),
+    )
+
+
+@dataclass
+class CylinderMeasurement:
+    """What cylinder_f1 measured: the matches per recording, their tallies, the bias."""
+
+    probe: ProbeSummary
+    problem: str = ""  # why the node never ran; nothing else is measured then
+    recordings: list[RecordingMatches] = field(default_factory=list)
+    counts: list[RecordingCounts] = field(default_factory=list)  # one per recording
+    notes: list[str] = field(default_factory=list)
+    total: Tally = field(default_factory=Tally)
+    bias: BiasReading = field(default_factory=lambda: BiasReading(0, 0.0))
+    errors: list[dict[str, Any]] = field(default_factory=list)  # error_table's rows
+    nan_notes: list[str] = field(default_factory=list)
+    published: bool = False  # any CYLINDER marker at all
+    public_only: bool = False
+
+    @property
+    def median_errors(self) -> tuple[float, float] | None:
+        """Median centre and radius error (m) of the matched detections, if any."""
+        if not self.errors:
+            return None
+        ce = np.array([e["center_err"] for e in self.errors])
+        re_ = np.array([e["radius_err"] for e in self.errors])
+        return float(np.median(ce)), float(np.median(re_))
+
+
+def measure_cylinders(ctx: CheckContext, params: dict[str, Any]) -> CylinderMeasurement:
+    """Match the published cylinders to the truth and measure the matches.
+
+    Args:
+        ctx: The run and the truth.
+        params: :data:`DEFAULTS` with the rubric's parameters over them.
+
+    Returns:
+        The measurement; only the probe and ``problem`` when the node never ran.
+    """
+    probe = ProbeSummary(*probe_summary(ctx, params))
+    problem = run_problem(ctx.run)
+    if problem:
+        return CylinderMeasurement(probe, problem)
+    rms, notes = match_recordings(ctx, params)
+    all_frames = [fm for rm in rms for fm in rm.frames]
+    return CylinderMeasurement(
+        probe,
+        recordings=rms,
+        counts=[count_recording(rm) for rm in rms],
+        notes=notes,
+        total=tally(all_frames),
+        bias=measure_bias(all_frames, float(params["bias_offset"])),
+        errors=error_table(rms),
+        nan_notes=sorted({n for fm in all_frames for n in fm.notes}),
+        published=any(d for fm in all_frames for d in fm.detections),
+        public_only=ctx.public_only,
+    )
+
+
+@dataclass
+class CylinderVerdict(Verdict):
+    """cylinder_f1's verdict."""
+
+    f1_for_full: float
+    judged: bool  # the node ran and some graded recording had truth frames
+    bias_named: bool  # enough matches sit toward the camera to say so
+
+
+def cylinder_verdict(m: CylinderMeasurement, params: dict[str, Any]) -> CylinderVerdict:
+    """Score the measurement: ``points × min(1, F1 / f1_for_full)``.
+
+    Args:
+        m: What measure_cylinders found.
+        params: ``points`` (the maximum), ``f1_for_full`` and ``bias_fraction``.
+
+    Returns:
+        The score and whether the bias is named; 0, unjudged, when nothing could be judged.
+    """
+    max_score = float(params.get("points", 5.0))
+    f1_full = float(params["f1_for_full"])
+    named = m.bias.matches >= 3 and m.bias.fraction >= float(params["bias_fraction"])
+    if m.problem or not m.recordings:
+        return CylinderVerdict(0.0, max_score, f1_full, False, named)
+    score = round(max_score * min(1.0, m.total.f1 / f1_full if f1_full > 0 else 1.0), 4)
+    return CylinderVerdict(score, max_score, f1_full, True, named)
+
+
+def _measured_words(p: dict[str, Any]) -> str:
+    return (
+        f"Measured: your CYLINDER markers against the true cylinders that have at least {int(p['min_visible_points'])} "
+        f"visible points and their centre inside the box, matched one-to-one within {p['match_distance'] * 100:.0f} cm in x–z. "
+        f"A match counts 1 when its centre is within {p['full_center'] * 100:.0f} cm and its radius within {p['full_radius'] * 100:.0f} cm, "
+        f"0.5 within {p['half_center'] * 100:.0f} cm and {p['half_radius'] * 100:.0f} cm, else 0. "
+        f"Full marks at a weighted F1 of {p['f1_for_full']:.2f} or more."
+    )
+
+
+def _recording_words(m: CylinderMeasurement) -> list[str]:
+    """A line per recording, with its failed frames and (graded) its misses."""
+    lines = []
+    for rm, c in zip(m.recordings, m.counts, strict=True):
+        where = f"markers on {rm.topic}" if rm.topic else "no CYLINDER markers"
+        lines.append(
+            f"{rm.name} ({where}): {len(rm.frames)} frames, {c.tally.truth} cylinders to find; matched {c.full} fully, {c.half} half, "
+            f"{c.zero} too far off or wrong radius; {c.misses} missed; {c.false_positives} false positives."
+        )
+        errs = [f"frame {fm.index}: {fm.error}" for fm in rm.frames if fm.error]
+        if errs:
+            lines.append(f"  Frames where the node failed on {rm.name}: " + first_few(errs) + ".")
+        if not m.public_only:
+            issues = frame_issues(rm.frames)
+            if issues:
+                lines.append("  " + first_few(issues) + ".")
+    return lines
+
+
+def _summary_words(m: CylinderMeasurement, v: CylinderVerdict) -> list[str]:
+    """The lines after the recordings': the totals, the bias, the errors, the markers."""
+    t = m.total
+    lines = [
+        f"Over all frames: weighted true positives {t.tp:g} of {t.truth} cylinders, {t.detections} detections counted: "
+        f"precision {t.precision:.2f}, recall {t.recall:.2f}, F1 {t.f1:.2f}; "
+        f"score {v.max_score:g} × min(1, {t.f1:.2f} / {v.f1_for_full:.2f}) = {v.score:g}."
+    ]
+    if v.bias_named:
+        lines.append(bias_words(m.bias))
+    if m.median_errors is not None:
+        ce, re_ = m.median_errors
+        lines.append(
+            f"Matched detections: median centre error {ce * 100:.1f} cm, median radius error {re_ * 100:+.1f} cm."
+        )
+    if not m.published:
+        if m.probe.details.get("found"):
+            lines.append(
+                "Your node published no CYLINDER markers at all, yet your cylinder method finds a cylinder when called directly: "
+                "the detections never reach the marker publisher."
+            )
+        else:
+            lines.append(
+                "Your node published no CYLINDER markers (Marker.type 3, action ADD) at all."
+            )
+    return [*lines, *m.nan_notes, *m.notes, *([m.probe.text] if m.probe.text else [])]
+
+
+def cylinder_words(m: CylinderMeasurement, v: CylinderVerdict, params: dict[str, Any]) -> Words:
+    """Write cylinder_f1's output, review and interpretation entries.
+
+    Args:
+        m: What measure_cylinders found.
+        v: cylinder_verdict's score and its call on the bias.
+        params: The matching and weighting parameters, which the output states.
+
+    Returns:
+        The output, then the review and interpretation entries (the probe's first).
+    """
+    measured = _measured_words(params)
+    if m.problem:
+        return never_ran(m.problem, measured, m.probe)
+    interp, review = list(m.probe.interpretations), list(m.probe.review)
+    fi, fr = frame_notes(m.recordings)
+    interp.extend(fi)
+    review.extend(fr)
+    interp.append({"item": "marker radius", "read_as": "mean(scale.x, scale.y) / 2"})
+    for rm in m.recordings:
+        if len(rm.topics) > 1:
+            interp.append(
+                {
+                    "item": f"{rm.name}: marker topic",
+                    "read_as": f"{rm.topic} (the CYLINDER-marker topic with the best F1 of {', '.join(sorted(rm.topics))})",
+                }
+            )
+    if not v.judged:
+        review.append({"item": "cylinder_f1", "why": "no graded recording had truth frames"})
+        text = " ".join([measured, *m.notes, "Nothing to judge: score 0 (a TA will look)."])
+        return Words(text, review, interp)
+    if m.total.truth == 0:
+        review.append({"item": "cylinder_f1", "why": "the graded frames have no eligible cylinder"})
+    lines = [measured, *_recording_words(m), *_summary_words(m, v)]
+    return Words("\n".join(lines), review, interp)
+
+
+def cylinder_details(m: CylinderMeasurement, v: CylinderVerdict) -> dict[str, Any]:
+    """The report's evidence: per recording and in all, the errors, the bias, the probe.
+
+    Args:
+        m: The measurement.
+        v: Its verdict (whether the bias is named).
+
+    Returns:
+        JSON-able details; only the probe's when the node never ran.
+    """
+    if m.problem:
+        return {"probe": m.probe.details}
+    per_rec = {
+        rm.name: {
+            "topic": rm.topic,
+            "topics_f1": rm.topics,
+            "precision": round(c.tally.precision, 4),
+            "recall": round(c.tally.recall, 4),
+            "f1": round(c.tally.f1, 4),
+            "frames": [frame_table(fm, m.public_only) for fm in rm.frames],
+        }
+        for rm, c in zip(m.recordings, m.counts, strict=True)
+    }
+    t = m.total
+    return {
+        "recordings": per_rec,
+        "precision": round(t.precision, 4),
+        "recall": round(t.recall, 4),
+        "f1": round(t.f1, 4),
+        "weighted_tp": round(t.tp, 4),
+        "detections": t.detections,
+        "truth": t.truth,
+        "errors": m.errors,
+        "bias": m.bias.info(v.bias_named),
+        "probe": m.probe.details,
+    }
+
+
 @register("cylinder_f1")
 def cylinder_f1(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     """Score the published cylinders by weighted F1 against the graded truth cylinders.
@@ -367,143 +664,7 @@ def cylinder_f1(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         The result: ``points × min(1, F1 / f1_for_full)``.
     """
     params = {**DEFAULTS, **(params or {})}
-    max_score = float(params.get("points", 5.0))
-    name = "Cylinders found where they are, with the right radius"
-    p = params
-    measured = (
-        f"Measured: your CYLINDER markers against the true cylinders that have at least {int(p['min_visible_points'])} "
-        f"visible points and their centre inside the box, matched one-to-one within {p['match_distance'] * 100:.0f} cm in x–z. "
-        f"A match counts 1 when its centre is within {p['full_center'] * 100:.0f} cm and its radius within {p['full_radius'] * 100:.0f} cm, "
-        f"0.5 within {p['half_center'] * 100:.0f} cm and {p['half_radius'] * 100:.0f} cm, else 0. "
-        f"Full marks at a weighted F1 of {p['f1_for_full']:.2f} or more."
-    )
-    probe_text, probe_details, interp, review = probe_summary(ctx, params)
-    problem = run_problem(ctx.run)
-    if problem:
-        return CheckResult(
-            "cylinder_f1",
-            CATEGORY,
-            name,
-            0.0,
-            max_score,
-            f"{problem} {measured} Score 0.",
-            {"probe": probe_details},
-            review,
-            interp,
-        )
-    rms, notes = match_recordings(ctx, params)
-    all_frames = [fm for rm in rms for fm in rm.frames]
-    total = tally(all_frames)
-    lines = [measured]
-    per_rec: dict[str, Any] = {}
-    for rm in rms:
-        t = tally(rm.frames)
-        full = sum(1 for fm in rm.frames for m in fm.scored_matches if m.weight == 1.0)
-        half = sum(1 for fm in rm.frames for m in fm.scored_matches if m.weight == 0.5)
-        zero = sum(1 for fm in rm.frames for m in fm.scored_matches if m.weight == 0.0)
-        misses = sum(len(fm.misses) for fm in rm.frames)
-        fps = sum(len(fm.false_positives) for fm in rm.frames)
-        where = f"markers on {rm.topic}" if rm.topic else "no CYLINDER markers"
-        lines.append(
-            f"{rm.name} ({where}): {len(rm.frames)} frames, {t.truth} cylinders to find; matched {full} fully, {half} half, "
-            f"{zero} too far off or wrong radius; {misses} missed; {fps} false positives."
-        )
-        errs = [f"frame {fm.index}: {fm.error}" for fm in rm.frames if fm.error]
-        if errs:
-            lines.append(
-                f"  Frames where the node failed on {rm.name}: "
-                + "; ".join(errs[:8])
-                + (f" (and {len(errs) - 8} more)" if len(errs) > 8 else "")
-                + "."
-            )
-        if not ctx.public_only:
-            issues = frame_issues(rm.frames)
-            if issues:
-                lines.append(
-                    "  "
-                    + "; ".join(issues[:8])
-                    + (f" (and {len(issues) - 8} more)" if len(issues) > 8 else "")
-                    + "."
-                )
-        per_rec[rm.name] = {
-            "topic": rm.topic,
-            "topics_f1": rm.topics,
-            "precision": round(t.precision, 4),
-            "recall": round(t.recall, 4),
-            "f1": round(t.f1, 4),
-            "frames": [frame_table(fm, ctx.public_only) for fm in rm.frames],
-        }
-    bias_text, bias_info = bias_message(all_frames, params)
-    fi, fr = frame_notes(rms)
-    interp.extend(fi)
-    review.extend(fr)
-    interp.append({"item": "marker radius", "read_as": "mean(scale.x, scale.y) / 2"})
-    for rm in rms:
-        if len(rm.topics) > 1:
-            interp.append(
-                {
-                    "item": f"{rm.name}: marker topic",
-                    "read_as": f"{rm.topic} (the CYLINDER-marker topic with the best F1 of {', '.join(sorted(rm.topics))})",
-                }
-            )
-    nan_notes = sorted({n for fm in all_frames for n in fm.notes})
-    details = {
-        "recordings": per_rec,
-        "precision": round(total.precision, 4),
-        "recall": round(total.recall, 4),
-        "f1": round(total.f1, 4),
-        "weighted_tp": round(total.tp, 4),
-        "detections": total.detections,
-        "truth": total.truth,
-        "errors": error_table(rms),
-        "bias": bias_info,
-        "probe": probe_details,
-    }
-    if not rms:
-        review.append({"item": "cylinder_f1", "why": "no graded recording had truth frames"})
-        return CheckResult(
-            "cylinder_f1",
-            CATEGORY,
-            name,
-            0.0,
-            max_score,
-            " ".join([measured, *notes, "Nothing to judge: score 0 (a TA will look)."]),
-            details,
-            review,
-            interp,
-        )
-    if total.truth == 0:
-        review.append({"item": "cylinder_f1", "why": "the graded frames have no eligible cylinder"})
-    f1_full = float(p["f1_for_full"])
-    score = round(max_score * min(1.0, total.f1 / f1_full if f1_full > 0 else 1.0), 4)
-    lines.append(
-        f"Over all frames: weighted true positives {total.tp:g} of {total.truth} cylinders, {total.detections} detections counted: "
-        f"precision {total.precision:.2f}, recall {total.recall:.2f}, F1 {total.f1:.2f}; "
-        f"score {max_score:g} × min(1, {total.f1:.2f} / {f1_full:.2f}) = {score:g}."
-    )
-    if bias_text:
-        lines.append(bias_text)
-    errs = details["errors"]
-    if errs:
-        ce = np.array([e["center_err"] for e in errs])
-        re_ = np.array([e["radius_err"] for e in errs])
-        lines.append(
-            f"Matched detections: median centre error {np.median(ce) * 100:.1f} cm, median radius error {np.median(re_) * 100:+.1f} cm."
-        )
-    if not any(d for fm in all_frames for d in fm.detections):
-        if probe_details.get("found"):
-            lines.append(
-                "Your node published no CYLINDER markers at all, yet your cylinder method finds a cylinder when called directly: "
-                "the detections never reach the marker publisher."
-            )
-        else:
-            lines.append(
-                "Your node published no CYLINDER markers (Marker.type 3, action ADD) at all."
-            )
-    lines.extend(nan_notes)
-    lines.extend(notes)
-    if probe_text:
-        lines.append(probe_text)
-    return CheckResult(
-        "cylinder_f1", CATEGORY, name, score, max_score, "\n".join(lines), details, review, interp
-    )
+    m = measure_cylinders(ctx, params)
+    v = cylinder_verdict(m, params)
+    return scored("cylinder_f1", CATEGORY, NAME, v, cylinder_words(m, v, params),
+                  cylinder_details(m, v))

@@ -12,14 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from grader.evidence import (
-    FrameRun,
-    FrameTruth,
-    MarkerData,
-    RecordingRun,
-    RecordingTruth,
-    RunEvidence,
-)
+from grader.evidence import FrameRun, MarkerData, RecordingRun, RunEvidence
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.truth import Cylinder
 
 # visualization_msgs/Marker constants.

@@ -9,22 +9,18 @@ from typing import Any
 import numpy as np
 
 from grader.checks.base import CheckContext, CheckResult, register
-from grader.checks.common import (
-    cloud_finite,
-    held,
-    input_box,
-    input_match,
-    known_match,
-    sorted_unique,
-    take_rows,
-)
+from grader.checks.common import cloud_finite, first_few, input_match, known_match
 from grader.checks.conventions import pick_probe, probe_seed, read_plane_return
 from grader.checks.matching import box_of, frame_error, graded_recordings, pair_frames, run_problem
-from grader.evidence import FrameRun, FrameTruth, ProbeSpec, PublishedCloud
+from grader.checks.steps import ProbeSummary, Verdict, Words, never_ran, scored
+from grader.evidence import FrameRun, ProbeSpec, PublishedCloud, RecordingRun
+from grader.geometry import held, input_box, sorted_unique, take_rows
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.derivedcache import store_key
 from grader.recordings.labels import LABEL_DEFAULTS, label_points
 
 CATEGORY = "plane_segmentation"
+NAME = "Floor, ceiling and table removed; cylinders kept; walls not taken for the floor"
 REMOVABLE = ("floor", "ceiling", "table")
 PROBE_NAME = "find_plane_ransac"
 PLANE_METHODS = [
@@ -406,38 +402,89 @@ def judge_frame(
         out.wall_kept = 1.0 if cells.walls else None
     else:
         _measure(out, cells, pi, ci, pcells, params)
-    reasons = []
+    v = frame_verdict(out, params)
+    out.passed = v.passed
+    out.why = "; ".join(frame_reasons(out, v, err))
+    return out
+
+
+@dataclass
+class FrameVerdict:
+    """One frame's shares against the rubric's fractions (a share not measured passes)."""
+
+    removed_ok: bool
+    wall_ok: bool
+    kept_ok: bool
+    removed_fraction: float
+    kept_fraction: float
+    wall_kept_fraction: float
+
+    @property
+    def passed(self) -> bool:
+        return self.removed_ok and self.wall_ok and self.kept_ok
+
+
+def frame_verdict(out: FrameOutcome, params: dict[str, Any]) -> FrameVerdict:
+    """Judge a frame's measured shares against ``removed_fraction``, ``kept_fraction`` and
+    ``wall_kept_fraction``.
+
+    Args:
+        out: The frame's shares.
+        params: The rubric's fractions.
+
+    Returns:
+        Which of the three held.
+    """
     rf, kf, wf = (
         float(params["removed_fraction"]),
         float(params["kept_fraction"]),
         float(params["wall_kept_fraction"]),
     )
-    floor_ok = out.removed is None or out.removed >= rf
-    wall_ok = out.wall_kept is None or out.wall_kept >= wf
-    if not wall_ok and not floor_ok:
+    return FrameVerdict(
+        out.removed is None or out.removed >= rf,
+        out.wall_kept is None or out.wall_kept >= wf,
+        not (out.kept is not None and out.kept < kf),
+        rf,
+        kf,
+        wf,
+    )
+
+
+def frame_reasons(out: FrameOutcome, v: FrameVerdict, err: str | None) -> list[str]:
+    """Why a frame failed, in plain words.
+
+    Args:
+        out: The frame's shares.
+        v: Which of them held.
+        err: The error the node raised on the frame after publishing, if any.
+
+    Returns:
+        The reasons; none when the frame passed.
+    """
+    reasons = []
+    rf, kf, wf = v.removed_fraction, v.kept_fraction, v.wall_kept_fraction
+    if not v.wall_ok and not v.removed_ok:
         reasons.append(
             f"removed the wall instead of the floor (wall {out.wall_kept:.0%} kept, need {wf:.0%}; "
             f"floor/ceiling/table only {out.removed:.0%} removed, need {rf:.0%})"
         )
     else:
-        if not floor_ok:
+        if not v.removed_ok:
             reasons.append(
                 "floor/ceiling/table only "
                 + f"{out.removed:.0%} removed (need {rf:.0%}: "
-                + ", ".join(f"{n} {v:.0%}" for n, v in out.per_plane.items())
+                + ", ".join(f"{n} {share:.0%}" for n, share in out.per_plane.items())
                 + ")"
             )
-        if not wall_ok:
+        if not v.wall_ok:
             reasons.append(
                 f"removed the wall as well (wall {out.wall_kept:.0%} kept, need {wf:.0%})"
             )
-    if out.kept is not None and out.kept < kf:
+    if not v.kept_ok:
         reasons.append(f"cylinders only {out.kept:.0%} kept (need {kf:.0%})")
-    out.passed = not reasons
     if reasons and err is not None:
         reasons.append(f"after publishing this cloud {err.removeprefix('the node ')}")
-    out.why = "; ".join(reasons)
-    return out
+    return reasons
 
 
 def _rank(topic: str, outcomes: list[FrameOutcome]) -> tuple[int, int, str]:
@@ -512,6 +559,223 @@ def _probe_summary(
     return text + " (information only: the score comes from the recordings).", det, interp, review
 
 
+@dataclass
+class RecordingOutcomes:
+    """One recording's frames judged on the topic read (the cloud after plane removal)."""
+
+    name: str
+    topic: str | None  # None: no PointCloud2 was published
+    outcomes: list[FrameOutcome]
+    topics: dict[str, int] = field(default_factory=dict)  # every topic -> its frames passed
+    skipped: int = 0  # frames without truth
+    ran: bool = True  # the node was run on the recording
+
+
+def judge_recording(rt: RecordingTruth, rec: RecordingRun | None,
+                    params: dict[str, Any]) -> RecordingOutcomes:
+    """Judge every truth frame of one recording on each published topic; read the best.
+
+    Args:
+        rt: The recording's truth.
+        rec: The node's run on it, if any.
+        params: :data:`DEFAULTS` with the rubric's parameters over them.
+
+    Returns:
+        The outcomes on the topic named as the cloud after plane removal, else on the topic
+        that passes the most frames (ties: fewer points).
+    """
+    pairs = [(ft, fr) for ft, fr in pair_frames(rec, rt) if ft.truth is not None]
+    cells = [truth_cells(ft, params) for ft, _ in pairs]
+    errs = [frame_error(fr, rec) for _, fr in pairs]
+    topics = _topics([fr for _, fr in pairs])
+    results: dict[str, list[FrameOutcome]] = {}
+    for t in topics:
+        results[t] = [
+            judge_frame(ft, fr, e, t, c, params)
+            for (ft, fr), e, c in zip(pairs, errs, cells, strict=True)
+        ]
+    best: str | None = None
+    if topics:
+        best = min(plane_stage_topics(topics), key=lambda t: _rank(t, results[t]))
+        outcomes = results[best]
+    else:
+        outcomes = [
+            FrameOutcome(ft.index, False, why=e or "no point cloud was published")
+            for (ft, _), e in zip(pairs, errs, strict=True)
+        ]
+    return RecordingOutcomes(
+        rt.name,
+        best,
+        outcomes,
+        {t: sum(o.passed for o in results[t]) for t in topics},
+        len(rt.frames) - len(pairs),
+        rec is not None,
+    )
+
+
+@dataclass
+class PlaneMeasurement:
+    """What plane_removal measured: each graded recording's frames on the topic read."""
+
+    probe: ProbeSummary
+    problem: str = ""  # why the node never ran; nothing else is measured then
+    recordings: list[RecordingOutcomes] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> int:
+        return sum(o.passed for r in self.recordings for o in r.outcomes)
+
+    @property
+    def frames(self) -> int:
+        return sum(len(r.outcomes) for r in self.recordings)
+
+    @property
+    def nan_dropped(self) -> int:
+        return sum(o.nan_dropped for r in self.recordings for o in r.outcomes)
+
+
+def measure_planes(ctx: CheckContext, params: dict[str, Any]) -> PlaneMeasurement:
+    """Judge every graded frame's published cloud against its truth cells.
+
+    Args:
+        ctx: The run and the truth.
+        params: :data:`DEFAULTS` with the rubric's parameters over them.
+
+    Returns:
+        The measurement; only the probe and ``problem`` when the node never ran.
+    """
+    probe = ProbeSummary(*_probe_summary(ctx, params))
+    problem = run_problem(ctx.run)
+    if problem:
+        return PlaneMeasurement(probe, problem)
+    recs, notes = graded_recordings(ctx.truths)
+    judged = [judge_recording(rt, ctx.run.recordings.get(rt.name), params) for rt in recs]
+    return PlaneMeasurement(probe, recordings=judged, notes=notes)
+
+
+@dataclass
+class PlaneVerdict(Verdict):
+    """plane_removal's verdict."""
+
+    judged: bool  # the node ran and some graded frame had truth
+
+
+def plane_verdict(m: PlaneMeasurement, params: dict[str, Any]) -> PlaneVerdict:
+    """Score the measurement: ``points`` in proportion to the frames that pass.
+
+    Args:
+        m: The measurement.
+        params: ``points``.
+
+    Returns:
+        The verdict; score 0 when there was nothing to judge.
+    """
+    max_score = float(params.get("points", 3.0))
+    if m.problem or m.frames == 0:
+        return PlaneVerdict(0.0, max_score, False)
+    return PlaneVerdict(round(max_score * m.passed / m.frames, 4), max_score, True)
+
+
+def _measured_words(params: dict[str, Any]) -> str:
+    rf, kf = float(params["removed_fraction"]), float(params["kept_fraction"])
+    lo, hi = box_of(params)
+    return (
+        f"Measured on every frame, on a {params['grid'] * 100:.0f} cm grid inside the box "
+        f"{lo.tolist()}..{hi.tolist()}: of the cells holding floor, ceiling or table points in the input, "
+        f"the share left with none of that plane's points in your published cloud (need at least {rf:.0%}), "
+        f"and of the cells holding cylinder points, the share still holding them (need at least {kf:.0%}); "
+        f"where a wall is in view at least {float(params['wall_kept_fraction']):.0%} of it must be kept. "
+        "Points are in proportion to the frames that pass."
+    )
+
+
+def _topic_words(r: RecordingOutcomes) -> str:
+    if r.topic is None:
+        return f"{r.name}: your node published no PointCloud2 at all"
+    others = [f"{t} {n}" for t, n in r.topics.items() if t != r.topic]
+    return (
+        f"{r.name}: read {r.topic} ({sum(o.passed for o in r.outcomes)}/{len(r.outcomes)} frames pass"
+        + ("; other topics: " + ", ".join(others) if len(r.topics) > 1 else "")
+        + ")"
+    )
+
+
+def plane_words(m: PlaneMeasurement, v: PlaneVerdict, params: dict[str, Any]) -> Words:
+    """Write plane_removal's output, review and interpretation entries.
+
+    Args:
+        m: Every graded frame, judged on the topic read.
+        v: The score from the frames that pass.
+        params: The grid, the box and the fractions the output states.
+
+    Returns:
+        The output, the review entries and how the topic read was chosen.
+    """
+    measured = _measured_words(params)
+    if m.problem:
+        return never_ran(m.problem, measured, m.probe)
+    interp, review = list(m.probe.interpretations), list(m.probe.review)
+    notes = list(m.notes)
+    for r in m.recordings:
+        if r.skipped:
+            notes.append(f"{r.name}: {r.skipped} frame(s) without truth skipped.")
+        if not r.ran:
+            notes.append(f"{r.name}: the node was never run on this recording.")
+    interp.append(
+        {
+            "item": "which published cloud is the cloud after plane removal",
+            "read_as": "per recording, the PointCloud2 topic named as the cloud after plane removal "
+            "(e.g. stage1_no_planes) when there is one, else the topic that passes the most frames "
+            "(ties: fewer points)",
+        }
+    )
+    if not v.judged:
+        review.append({"item": "plane_removal", "why": "no graded frame had truth"})
+        text = " ".join(
+            [measured, *notes, "No frame with truth to judge: score 0 (a TA will look)."]
+        )
+        return Words(text, review, interp)
+    lines = [
+        measured,
+        "Topics read: " + "; ".join(_topic_words(r) for r in m.recordings) + ".",
+        f"{m.passed} of {m.frames} frames pass: {v.score:g} of {v.max_score:g} points.",
+    ]
+    failed = [f"{r.name} frame {o.index}: {o.why}" for r in m.recordings for o in r.outcomes
+              if not o.passed]
+    if failed:
+        lines.append("Frames that failed: " + first_few(failed, 12) + ".")
+    if m.nan_dropped:
+        lines.append(f"{m.nan_dropped} NaN/infinite published points were ignored.")
+    lines.extend(notes)
+    if m.probe.text:
+        lines.append(m.probe.text)
+    return Words("\n".join(lines), review, interp)
+
+
+def plane_details(m: PlaneMeasurement) -> dict[str, Any]:
+    """The report's evidence: each recording's topic and frame rows, the probe, the counts.
+
+    Args:
+        m: The measurement.
+
+    Returns:
+        JSON-able details; only the probe's when the node never ran.
+    """
+    if m.problem:
+        return {"probe": m.probe.details}
+    per_rec = {
+        r.name: {"topic": r.topic, "frames": [o.row() for o in r.outcomes], "topics": r.topics}
+        for r in m.recordings
+    }
+    return {
+        "recordings": per_rec,
+        "probe": m.probe.details,
+        "passed_frames": m.passed,
+        "frames": m.frames,
+    }
+
+
 @register("plane_removal")
 def plane_removal(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     """Score floor/ceiling/table removal with cylinders (and walls) kept, frame by frame.
@@ -525,126 +789,7 @@ def plane_removal(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         The result: points in proportion to the frames that pass.
     """
     params = {**DEFAULTS, **(params or {})}
-    max_score = float(params.get("points", 3.0))
-    name = "Floor, ceiling and table removed; cylinders kept; walls not taken for the floor"
-    rf, kf = float(params["removed_fraction"]), float(params["kept_fraction"])
-    lo, hi = box_of(params)
-    measured = (
-        f"Measured on every frame, on a {params['grid'] * 100:.0f} cm grid inside the box "
-        f"{lo.tolist()}..{hi.tolist()}: of the cells holding floor, ceiling or table points in the input, "
-        f"the share left with none of that plane's points in your published cloud (need at least {rf:.0%}), "
-        f"and of the cells holding cylinder points, the share still holding them (need at least {kf:.0%}); "
-        f"where a wall is in view at least {float(params['wall_kept_fraction']):.0%} of it must be kept. "
-        "Points are in proportion to the frames that pass."
-    )
-    probe_text, probe_details, interp, review = _probe_summary(ctx, params)
-    problem = run_problem(ctx.run)
-    if problem:
-        return CheckResult(
-            "plane_removal",
-            CATEGORY,
-            name,
-            0.0,
-            max_score,
-            f"{problem} {measured} Score 0.",
-            {"probe": probe_details},
-            review,
-            interp,
-        )
-    recs, notes = graded_recordings(ctx.truths)
-    per_rec: dict[str, Any] = {}
-    passed = total = 0
-    failed_lines: list[str] = []
-    topic_lines: list[str] = []
-    nan_total = 0
-    for rt in recs:
-        rec = ctx.run.recordings.get(rt.name)
-        pairs = [(ft, fr) for ft, fr in pair_frames(rec, rt) if ft.truth is not None]
-        skipped = len(rt.frames) - len(pairs)
-        cells = [truth_cells(ft, params) for ft, _ in pairs]
-        errs = [frame_error(fr, rec) for _, fr in pairs]
-        topics = _topics([fr for _, fr in pairs])
-        results: dict[str, list[FrameOutcome]] = {}
-        for t in topics:
-            results[t] = [
-                judge_frame(ft, fr, e, t, c, params)
-                for (ft, fr), e, c in zip(pairs, errs, cells, strict=True)
-            ]
-
-        if topics:
-            best = min(plane_stage_topics(topics), key=lambda t, r=results: _rank(t, r[t]))
-            outcomes = results[best]
-            topic_lines.append(
-                f"{rt.name}: read {best} ({sum(o.passed for o in outcomes)}/{len(outcomes)} frames pass"
-                + (
-                    "; other topics: "
-                    + ", ".join(
-                        f"{t} {sum(o.passed for o in results[t])}" for t in topics if t != best
-                    )
-                    if len(topics) > 1
-                    else ""
-                )
-                + ")"
-            )
-        else:
-            best = None
-            outcomes = [
-                FrameOutcome(ft.index, False, why=e or "no point cloud was published")
-                for (ft, _), e in zip(pairs, errs, strict=True)
-            ]
-            topic_lines.append(f"{rt.name}: your node published no PointCloud2 at all")
-        passed += sum(o.passed for o in outcomes)
-        total += len(outcomes)
-        nan_total += sum(o.nan_dropped for o in outcomes)
-        for o in outcomes:
-            if not o.passed:
-                failed_lines.append(f"{rt.name} frame {o.index}: {o.why}")
-        per_rec[rt.name] = {
-            "topic": best,
-            "frames": [o.row() for o in outcomes],
-            "topics": {t: sum(o.passed for o in results[t]) for t in topics},
-        }
-        if skipped:
-            notes.append(f"{rt.name}: {skipped} frame(s) without truth skipped.")
-        if rec is None:
-            notes.append(f"{rt.name}: the node was never run on this recording.")
-    details = {
-        "recordings": per_rec,
-        "probe": probe_details,
-        "passed_frames": passed,
-        "frames": total,
-    }
-    interp.append(
-        {
-            "item": "which published cloud is the cloud after plane removal",
-            "read_as": "per recording, the PointCloud2 topic named as the cloud after plane removal "
-            "(e.g. stage1_no_planes) when there is one, else the topic that passes the most frames "
-            "(ties: fewer points)",
-        }
-    )
-    if total == 0:
-        review.append({"item": "plane_removal", "why": "no graded frame had truth"})
-        text = " ".join(
-            [measured, *notes, "No frame with truth to judge: score 0 (a TA will look)."]
-        )
-        return CheckResult(
-            "plane_removal", CATEGORY, name, 0.0, max_score, text, details, review, interp
-        )
-    score = round(max_score * passed / total, 4)
-    lines = [
-        measured,
-        "Topics read: " + "; ".join(topic_lines) + ".",
-        f"{passed} of {total} frames pass: {score:g} of {max_score:g} points.",
-    ]
-    if failed_lines:
-        shown = failed_lines[:12]
-        more = f" (and {len(failed_lines) - 12} more)" if len(failed_lines) > 12 else ""
-        lines.append("Frames that failed: " + "; ".join(shown) + more + ".")
-    if nan_total:
-        lines.append(f"{nan_total} NaN/infinite published points were ignored.")
-    lines.extend(notes)
-    if probe_text:
-        lines.append(probe_text)
-    return CheckResult(
-        "plane_removal", CATEGORY, name, score, max_score, "\n".join(lines), details, review, interp
-    )
+    m = measure_planes(ctx, params)
+    v = plane_verdict(m, params)
+    return scored("plane_removal", CATEGORY, NAME, v, plane_words(m, v, params),
+                  plane_details(m))

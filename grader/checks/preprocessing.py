@@ -12,25 +12,33 @@ from grader.checks.common import (
     SKELETON_BOX,
     SKELETON_VOXEL,
     BoxMatch,
-    BoxView,
     cloud_finite,
     cloud_topics,
     config_box,
     config_voxel,
-    in_box,
-    in_sorted,
-    input_box,
-    input_in_box,
     input_match,
     latest_cloud,
     not_run_reason,
     points_from_return,
     row_keys,
+)
+from grader.checks.timing import (
+    check_rate,
+    modelled_seconds,
+    ros_time,
+    scaled_costs,
+    simulate_playback,
+)
+from grader.evidence import ProbeSpec, RecordingRun
+from grader.geometry import (
+    BoxView,
+    in_box,
+    in_sorted,
+    input_box,
+    input_in_box,
     sorted_unique,
     take_rows,
 )
-from grader.checks.timing import ros_time, simulate_playback
-from grader.evidence import ProbeSpec, RecordingRun
 from grader.recordings.derivedcache import FrameStore, store_key
 from grader.recordings.pointindex import PointMatch
 from grader.timing_runs import spread as timing_spread
@@ -558,6 +566,44 @@ def lag_verdict(play: Callable[[float], Any], worked: bool, full: float, half: f
     return measured, sim, False
 
 
+def frame_groups(rec: RecordingRun) -> list[str]:
+    """How each timing frame ended: "answered", "skipped" (to keep up), "silent" (returned
+    publishing nothing) or "error". Which frames end how is the node's doing and the same in
+    every grade; what each costs moves between grades.
+
+    Args:
+        rec: The timing frames as run.
+
+    Returns:
+        One word a frame, in order.
+    """
+    return ["skipped" if f.skipped else "answered" if f.answered else "error" if not f.ok
+            else "silent" for f in rec.frames]
+
+
+def typical_costs(costs: list[float], groups: list[Any]) -> list[float]:
+    """Each frame's cost replaced by the median cost of the frames that ended as it did: the
+    costs the playback runs, so the verdict rests on the median cost and not on single frames.
+
+    A grade's frames move apart between grades by what one frame's runs moved (their mean, on
+    which the replay's throughput rests, moves with them), so two grades of one median cost
+    got different verdicts near a threshold (bench/verdict_rule.py); the median of like
+    frames does not move with one frame, and a node that answers some clouds and returns early
+    on others keeps both costs.
+
+    Args:
+        costs: Seconds a frame.
+        groups: How each frame ended (:func:`frame_groups`), in the same order.
+
+    Returns:
+        Seconds a frame, in order.
+    """
+    med: dict[Any, float] = {}
+    for g in set(groups):
+        med[g] = float(np.median([c for c, h in zip(costs, groups) if h == g]))
+    return [med[g] for g in groups]
+
+
 def did_work(rec: RecordingRun) -> bool:
     """Whether the node did the work on these frames: speed only counts for a node that does.
 
@@ -588,13 +634,17 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     machine: the node's costs are scaled by the reference's budgeted median over its measured
     one (slower machines stretch the budget, faster ones shrink it), so the verdict rests on
     the node's cost relative to the reference's, which the machine's load and speed barely
-    move. A cloud the node skipped to keep up counts as processed but not answered. When the
-    verdict is within the measurement's own spread of a threshold, the higher one is given.
+    move. Each frame is replayed at the median cost of the frames that ended as it did
+    (:func:`typical_costs`), so the verdict rests on the median and not on single frames. What
+    the stand-in emulates instead of running (Humble's per-element setter checks) is charged at
+    the rubric's rate on the nominal machine, added after the scaling. A cloud the node skipped
+    to keep up counts as processed but not answered. When the verdict is within the
+    measurement's own spread of a threshold, the higher one is given.
     """
     full = float(params.get("full_fraction", 0.9))
     half = float(params.get("half_fraction", 0.5))
     timing = dict(ctx.timing_params or {})
-    rate = float(timing.get("rate", 0.5))
+    play_rate = float(timing.get("rate", 0.5))
     depth_default = int(timing.get("queue_depth", 10))
     nominal = float(timing.get("reference_nominal_seconds", 0.15))
     sim_seconds = float(timing.get("simulate_seconds", 60.0))
@@ -610,6 +660,8 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
             depth = int(sub["depth"])
             break
     durations = [f.cost for f in rec.frames]
+    per_element = check_rate(timing)
+    modelled = modelled_seconds(rec.frames, per_element)
     skipped = [f.skipped for f in rec.frames]
     stamps = list(ctx.timing_stamps[: len(durations)]) or [
         int(i * 5e8) for i in range(len(durations))
@@ -625,8 +677,12 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
     band = EDGE
 
+    costs = scaled_costs(durations, stretch, modelled)
+    groups = frame_groups(rec)
+    typical = typical_costs(costs, groups)
+
     def play(factor: float) -> Any:
-        return simulate_playback(stamps, [d * factor / stretch for d in durations], rate=rate,
+        return simulate_playback(stamps, [c * factor for c in typical], rate=play_rate,
                                  depth=depth, seconds=sim_seconds, skipped=skipped)
 
     worked = did_work(rec)
@@ -634,8 +690,13 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     res.details = {
         "durations": durations,
         "reference_durations": [f.cost for f in ref.frames] if ref is not None else None,
+        # Nominal seconds a frame charged for Humble's element checks (elements x the rate).
+        "modelled": modelled,
+        "checked": [f.checked for f in rec.frames],
+        "groups": groups,
+        "check_rate_ns": per_element * 1e9,
         "stamps": stamps,
-        "rate": rate,
+        "rate": play_rate,
         "period": sim.period,
         "depth": depth,
         "stretch": stretch,
@@ -647,34 +708,45 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
                     "cpu": [f.cpu_seconds for f in rec.frames],
                     "waited": [f.waited for f in rec.frames],
                     "runs": rec.runs, "reference_runs": ref.runs if ref is not None else 0,
-                    "spread": round(spread, 4), "band": round(band, 4)},
+                    "spread": round(spread, 4), "band": round(band, 4),
+                    # What the playback ran: each frame at the median scaled cost of its group.
+                    "typical": typical},
     }
     if ref is not None:
         res.details["reference_simulation"] = simulate_playback(
-            stamps, [f.cost / stretch for f in ref.frames], rate=rate, depth=depth,
+            stamps, [f.cost / stretch for f in ref.frames], rate=play_rate, depth=depth,
             seconds=sim_seconds).to_dict()
     res.details["did_work"] = worked
     res.details["seconds"]["on_edge"] = on_edge
     med = float(np.median(durations))
     runs = f"the median of {rec.runs} runs" if rec.runs > 1 else "one run"
     lines = [
-        f"Measured: your callback's CPU time (all threads, at most its time on the clock) plus "
-        f"any wait of its own, not its waits for a CPU; {runs} of each of the "
+        f"Measured: your callback's own work, its CPU time (all threads, at most its time on "
+        f"the clock) plus any wait of its own, not its waits for a CPU; {runs} of each of the "
         f"{len(durations)} full-resolution timing frames: median {med * 1000:.0f} ms, max "
         f"{max(durations) * 1000:.0f} ms.",
     ]
+    checked = float(np.median([f.checked for f in rec.frames]))
+    ros_lines, res.details["ros"] = ros_time(
+        durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")),
+        modelled, stretch, checked, per_element)
+    lines += ros_lines
+    total = float(np.median(costs))
+    plus = " with the modelled time added" if any(modelled) else ""
     if ref_median is not None:
         ref_runs = f"the median of {ref.runs} runs" if ref.runs > 1 else "one run"
         lines.append(
             f"Scaled: the reference, timed the same way between your runs ({ref_runs}), took "
             f"{ref_median * 1000:.0f} ms here against its budget of {nominal * 1000:.0f} ms, so "
-            f"your times count {1 / stretch:.2f}x: median {med / stretch * 1000:.0f} ms, "
-            f"{med / ref_median:.1f} times the reference's.")
+            f"your times count {1 / stretch:.2f}x: median{plus} {total * 1000:.0f} ms, "
+            f"{total / nominal:.1f} times the reference's.")
     else:
-        lines.append("No reference timing here: the plain 0.5x budget is used.")
+        lines.append("No reference timing here: the plain 0.5x budget is used"
+                     + (f"; median{plus} {total * 1000:.0f} ms." if plus else "."))
     lines.append(
-        f"At --rate {rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
-        f"{depth}, replaying for {sim_seconds:.0f} s your node answers "
+        f"At --rate {play_rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
+        f"{depth}, replaying for {sim_seconds:.0f} s with each cloud at your median cost (of "
+        f"the clouds that ended alike: a single slow frame does not move it), your node answers "
         f"{sim.answered_fraction:.0%} of the clouds"
         + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."))
     if any(skipped):
@@ -693,9 +765,6 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
         res.review.append({"item": "lag", "why": "the callback waits a median "
                            f"{float(np.median(waits)) * 1000:.0f} ms a frame off the CPU (sleep, "
                            "I/O or a lock), charged as its own time"})
-    ros_lines, res.details["ros"] = ros_time(
-        durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")))
-    lines += ros_lines
     lines.append(f"Full point at ≥ {full:.0%} answered with a flat backlog, half at ≥ {half:.0%}.")
     if on_edge:
         lines.append(

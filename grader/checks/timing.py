@@ -143,43 +143,117 @@ def simulate_playback(
 ROS_PARTS = (("setters", "message field setters"), ("publish", "publish"),
              ("point_cloud2", "point_cloud2 helpers"))
 FIX_SHARE = 0.2  # of the callback: from here the stand-in's own time is worth a fix line
+# The rubric's timing key for the nominal machine's seconds of Humble's per-element setter
+# check, in nanoseconds an element, and its value for a rubric without it (the one measured
+# for rubrics/assignment1.yaml, which states it with the measurement).
+CHECK_RATE_KEY = "humble_check_ns_per_element"
+CHECK_RATE_NS = 180.0
 
 
-def ros_time(durations: list[float], ros_seconds: list[dict[str, float]],
-             distro: str) -> tuple[list[str], dict[str, Any]]:
-    """Say how much of the callback went to building and publishing messages, and the fix.
+def check_rate(timing: dict[str, Any]) -> float:
+    """The nominal seconds an element that Humble's setters check one by one are charged.
+
+    Args:
+        timing: The rubric's timing section.
+
+    Returns:
+        Seconds an element.
+    """
+    return float(timing.get(CHECK_RATE_KEY, CHECK_RATE_NS)) * 1e-9
+
+
+def modelled_seconds(frames: list[Any], rate: float) -> list[float]:
+    """Per frame, the nominal seconds charged for what the stand-in emulates rather than runs:
+    the elements Humble's setters would have checked in Python (``FrameRun.checked``) at
+    ``rate``. Already on the nominal machine: added after the reference's scaling.
+
+    Args:
+        frames: ``evidence.FrameRun`` objects.
+        rate: Seconds an element (:func:`check_rate`).
+
+    Returns:
+        Seconds a frame, in the frames' order.
+    """
+    return [int(getattr(f, "checked", 0)) * rate for f in frames]
+
+
+def scaled_costs(durations: list[float], stretch: float,
+                 modelled: list[float] | None = None) -> list[float]:
+    """Per frame, the cost the lag verdict rests on: the measured seconds over the reference's
+    stretch (this machine's to the nominal machine's), plus the modelled seconds, which are
+    the nominal machine's already.
+
+    Args:
+        durations: Measured seconds a frame (``FrameRun.cost``).
+        stretch: The reference's measured median over its budget (1: no reference).
+        modelled: Nominal seconds a frame charged for what the stand-in emulates (None: none).
+
+    Returns:
+        Nominal seconds a frame.
+    """
+    model = modelled or [0.0] * len(durations)
+    return [d / stretch + m for d, m in zip(durations, model)]
+
+
+def ros_time(durations: list[float], ros_seconds: list[dict[str, float]], distro: str,
+             modelled: list[float] | None = None, stretch: float = 1.0, checked: float = 0.0,
+             rate: float = 0.0) -> tuple[list[str], dict[str, Any]]:
+    """Say what Humble's element checks were charged, how much of the callback went to building
+    and publishing messages, and the fix.
 
     The ROS stand-in times its own field setters, ``publish`` and the ``point_cloud2``
     helpers; under Humble, assigning a ``bytes`` value to ``msg.data`` runs a Python check of
-    every byte (about 1.5 s per 5 MB), which Jazzy skips.
+    every byte, which the stand-in does not re-enact but counts: those are charged at the
+    rubric's nominal rate (``modelled``). Jazzy skips the check.
 
     Args:
-        durations: Callback seconds per timing frame.
+        durations: Callback seconds per timing frame, as measured here.
         ros_seconds: Per frame, the stand-in's seconds by part (``FrameRun.ros_seconds``).
         distro: The rubric's ``ros`` (humble or jazzy).
+        modelled: Per frame, the nominal seconds charged for Humble's checks (None: none).
+        stretch: The reference's measured over budgeted seconds: measured times over it are
+            the nominal machine's.
+        checked: The median elements a frame Humble's setters checked.
+        rate: The rubric's nominal seconds an element.
 
     Returns:
-        ``(lines, details)``: report lines and the medians, in seconds.
+        ``(lines, details)``: report lines and the medians, in nominal seconds.
     """
     if not durations:
         return [], {}
-    parts = {k: float(np.median([float(r.get(k, 0.0)) for r in ros_seconds] or [0.0]))
+    model = list(modelled or [0.0] * len(durations))
+    rows = list(ros_seconds) or [{}] * len(durations)
+    parts = {k: float(np.median([float(r.get(k, 0.0)) / stretch + (m if k == "setters" else 0.0)
+                                 for r, m in zip(rows, model)] or [0.0]))
              for k, _ in ROS_PARTS}
-    total = float(np.median([sum(float(r.get(k, 0.0)) for k, _ in ROS_PARTS)
-                             for r in ros_seconds] or [0.0]))
-    med = float(np.median(durations))
+    total = float(np.median([sum(float(r.get(k, 0.0)) for k, _ in ROS_PARTS) / stretch + m
+                             for r, m in zip(rows, model)] or [0.0]))
+    med = float(np.median(scaled_costs(durations, stretch, model)))
     share = total / med if med > 0 else 0.0
+    charged = float(np.median(model)) if model else 0.0
     # Measured times under "seconds", apart from what a regrade repeats exactly.
-    details = {"distro": distro, "seconds": {"median": round(total, 4), "share": round(share, 4),
-                                             **{k: round(v, 4) for k, v in parts.items()}}}
-    named = ", ".join(f"{label} {parts[k] * 1000:.0f} ms" for k, label in ROS_PARTS if parts[k])
-    lines = [f"Of that median callback, {total * 1000:.0f} ms ({share:.0%}) went to building and "
-             f"publishing messages in ROS 2 {distro.capitalize()}"
-             + (f" ({named})." if named else ".")]
+    details = {"distro": distro,
+               "modelled": {"elements": int(checked), "rate_ns": round(rate * 1e9, 3),
+                            "median": round(charged, 4)},
+               "seconds": {"median": round(total, 4), "share": round(share, 4),
+                           **{k: round(v, 4) for k, v in parts.items()}}}
+    lines = []
+    if charged > 0:
+        lines.append(
+            f"Modelled: {checked / 1e6:.1f} MB a frame (the median; {int(checked):,} elements) "
+            f"checked one by one by Humble's sequence setters, charged at the rubric's rate of "
+            f"{rate * 1e9:g} ns an element on the nominal machine: {charged * 1000:.0f} ms "
+            "(the course's stated assumption; the grader checks them at C speed and does not "
+            "time its own check).")
     if share >= FIX_SHARE and parts["setters"] >= parts["publish"] + parts["point_cloud2"]:
         lines.append(
             "Fix: assign an array.array('B') to msg.data (array.array('B', arr.tobytes())), or "
             "build the cloud with point_cloud2.create_cloud from a NumPy array"
             + (": Humble's setter checks every byte of a bytes value in Python."
                if distro == "humble" else "."))
+    named = ", ".join(f"{label} {parts[k] * 1000:.0f} ms" for k, label in ROS_PARTS if parts[k])
+    at = " at the nominal machine's speed" if stretch != 1.0 else ""
+    lines.append(f"Of that median callback{at}, {total * 1000:.0f} ms ({share:.0%}) went to "
+                 f"building and publishing messages in ROS 2 {distro.capitalize()}"
+                 + (f" ({named})." if named else "."))
     return lines, details

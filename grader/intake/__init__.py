@@ -10,8 +10,9 @@ class IntakeError(GraderError):
 
 
 # Imported after IntakeError so the submodules can import it from here.
+from grader.intake.entries import IntakeLimits  # noqa: E402
 from grader.intake.locate import Located, locate  # noqa: E402
-from grader.intake.workspace import IntakeLimits, Workspace, open_submission  # noqa: E402
+from grader.intake.workspace import Workspace, open_submission  # noqa: E402
 
 __all__ = [
     "IntakeError",

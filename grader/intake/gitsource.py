@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import BinaryIO
 
 from grader.intake import IntakeError
+from grader.intake.entries import Entry, IntakeLimits
 from grader.intake.unpack import safe_name
-from grader.intake.workspace import Entry, IntakeLimits
 
 # The checkout's own .git/config is the student's: nothing it configures may run. Blobs are
 # read raw with cat-file (``git archive`` would run the repo's smudge filters and textconv).

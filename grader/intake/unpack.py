@@ -11,8 +11,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from grader.intake import IntakeError
+from grader.intake.entries import Entry, IntakeLimits
 from grader.intake.rules import BAG_SUFFIXES
-from grader.intake.workspace import Entry, IntakeLimits
 
 _DRIVE = re.compile(r"^[A-Za-z]:")
 _UTF8_FLAG = 0x800

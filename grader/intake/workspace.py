@@ -14,23 +14,12 @@ from pathlib import Path
 from typing import BinaryIO
 
 from grader.intake import IntakeError
+from grader.intake.entries import MB, Entry, IntakeLimits
+from grader.intake.gitsource import git_entries
 from grader.intake.rules import SkipRules, is_archive, is_junk, unwrap_prefix
+from grader.intake.unpack import zip_entries
 
 CHUNK = 1024 * 1024
-MB = 1024 * 1024
-
-
-@dataclass(frozen=True)
-class IntakeLimits:
-    """Caps applied while a submission is copied; every one is enforced on bytes actually read."""
-
-    max_total_bytes: int = 200 * MB  # uncompressed bytes of the kept files, all together
-    max_files: int = 5000  # kept files; more is an error, not a silent truncation
-    per_file_bytes: int = 5 * MB  # bigger files are skipped (listed in Workspace.skipped)
-    data_file_bytes: int = 1 * MB  # point clouds, arrays, media bigger than this are skipped
-    max_ratio: float = 200.0  # zip entries expanding more than this ...
-    ratio_min_bytes: int = 1 * MB  # ... once they are larger than this are refused (zip bombs)
-    max_entries: int = 100_000  # zip/tree entries of any kind (skipped ones too)
 
 
 @dataclass
@@ -59,20 +48,6 @@ class Workspace:
     commit: str | None = None
 
 
-@dataclass
-class Entry:
-    """One file of a submission before it is copied.
-
-    ``open`` returns a binary stream of the content; it is called at most once, in order.
-    ``compress_size`` is set for zip entries (the compression-ratio guard uses it).
-    """
-
-    name: str
-    size: int
-    open: Callable[[], BinaryIO]
-    compress_size: int | None = None
-
-
 def open_submission(
     source: Path,
     dest: Path,
@@ -93,10 +68,6 @@ def open_submission(
     Raises:
         IntakeError: The submission is missing, unsafe, too big, empty or unreadable.
     """
-    # Imported here: the source readers import this module's Entry and materialize.
-    from grader.intake.gitsource import git_entries
-    from grader.intake.unpack import zip_entries
-
     source = Path(source).absolute()
     dest = Path(dest).absolute()
     if not source.exists() and not source.is_symlink():

@@ -13,15 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from grader.checks.common import cell_keys, in_sorted, latest_cloud, sorted_unique
+from grader.checks.common import latest_cloud
 from grader.checks.matching import CYLINDER, active_markers, read_label
 from grader.checks.planes import plane_stage_topics
-from grader.evidence import FrameRun, FrameTruth, RecordingTruth, RunEvidence
+from grader.evidence import FrameRun, RunEvidence
+from grader.geometry import cell_keys, in_sorted, sorted_unique
 from grader.ledger import Ledger, frame_costs
 from grader.pictures.camera import Camera, fit_camera
 from grader.pictures.encode import data_uri, jpeg
 from grader.pictures.overlay import Dots, Outline, Overlay, Tint, colour_of, draw
 from grader.pictures.view import NO_DEPTH, View
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 
 MAX_CELLS = 4_000_000  # a dense occupancy array of the box's cells up to this size (4 MB)
 GRID = 0.04  # cell size for "is this truth point still in the student's stage": the check's grid

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from grader.recordings import RecordingError, scenes
+from grader.recordings import RecordingError, room, scenes
 from grader.recordings.scenes import SPECS, build_scene, poses, render
 from grader.recordings.truth import Truth, TruthFrame, save_truth
 from grader.recordings.writer import write_rosbag2
@@ -28,10 +28,11 @@ if TYPE_CHECKING:
 DEFAULT_SEED = 1
 DECIMATION = 4  # bundled copies: 1280x720 -> 320x180, every 4th pixel of the full render
 # Cached full-resolution copies are remade when the scene code changes (any edit of
-# scenes.py) or numpy's major version does (its random streams may change with it).
+# scenes.py or room.py) or numpy's major version does (its random streams may change with it).
+_SCENE_CODE = b"".join(Path(m.__file__).read_bytes() for m in (scenes, room))
 GENERATOR_VERSION = (
     "scenes-"
-    + hashlib.sha256(Path(scenes.__file__).read_bytes()).hexdigest()[:12]
+    + hashlib.sha256(_SCENE_CODE).hexdigest()[:12]
     + f"-numpy{np.__version__.split('.')[0]}"
 )
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from grader.evidence import FrameTruth, RecordingTruth
+from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.recordings.derivedcache import FrameStore
 from grader.recordings.framecache import cache_key, fingerprint
 from grader.recordings.model import Cloud

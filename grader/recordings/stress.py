@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    import numpy as np
+import numpy as np
 
-    from grader.recordings.scenes import Scene
+from grader.recordings.room import CX, FX, WIDTH, Scene, cylinder, table, wall_z
 
 # name: (description, frames at full resolution, frames bundled)
 SPECS: dict[str, tuple[str, int, int]] = {
@@ -32,27 +30,24 @@ def layout(name: str, sc: Scene, j: Callable[..., float], rng: np.random.Generat
         j: The scene's jitter (draws from ``rng``).
         rng: The scene's generator (the order of draws fixes the recorded bags).
     """
-    # Imported here: scenes.py imports this module, and these are its primitives.
-    from grader.recordings.scenes import CX, FX, WIDTH, _table, _wall_z, cylinder
-
     if name == "stress_wall":
-        sc.planes += [_wall_z(1.6 + j(0.05))]
+        sc.planes += [wall_z(1.6 + j(0.05))]
         sc.cylinders += [cylinder("red", 0.1 + j(), 1.1 + j(), rng)]
     elif name == "stress_table":
-        sc.planes += [_wall_z(3.0 + j(0.1))]
-        sc.boxes += _table(-0.85, -0.05, 0.85, 1.45, 0.18, rng)
+        sc.planes += [wall_z(3.0 + j(0.1))]
+        sc.boxes += table(-0.85, -0.05, 0.85, 1.45, 0.18, rng)
         sc.cylinders += [cylinder("blue", 0.2 + j(), 1.15 + j(), rng),
                          cylinder("green", -0.3 + j(), 1.8 + j(), rng)]
     elif name == "stress_close_pair":
-        sc.planes += [_wall_z(3.2 + j(0.1))]
+        sc.planes += [wall_z(3.2 + j(0.1))]
         x, z = j(0.05), 1.3 + j()
         sc.cylinders += [cylinder("green", x - 0.075, z, rng), cylinder("blue", x + 0.075, z, rng)]
     elif name == "stress_half_view":
-        sc.planes += [_wall_z(3.2 + j(0.1))]
+        sc.planes += [wall_z(3.2 + j(0.1))]
         z = 1.2 + j()
         edge_x = (WIDTH - CX) / FX * z  # the right image border at depth z
         sc.cylinders += [cylinder("green", edge_x, z, rng), cylinder("red", -0.2 + j(), 1.5, rng)]
     elif name == "stress_far":
-        sc.planes += [_wall_z(4.5 + j(0.1))]
+        sc.planes += [wall_z(4.5 + j(0.1))]
         sc.cylinders += [cylinder("blue", 0.1 + j(), 2.6 + j(), rng),
                          cylinder("green", -0.3 + j(), 1.4 + j(), rng)]

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from markupsafe import Markup
 
-from grader.checks.common import frame_index, input_box
 from grader.errors import GraderError
+from grader.geometry import frame_index, input_box
 from grader.ledger import Ledger, frame_costs
 from grader.report import svg
 from grader.report.offset import offset_view

@@ -417,7 +417,7 @@ class Driver:
             # The node's ROS clock is wall time under `ros2 bag play` (no --clock): it moves
             # with the arrivals, i.e. 1/rate faster than the stamps; anchored at the first stamp.
             self.harness.set_time_ns(stamp0 + int(arrivals[i] * 1e9))
-            self.ros_seconds()  # what came before this callback is not its own
+            self.ros_costs()  # what came before this callback is not its own
             ok, _, exc, wall, cpu = self.call(sub.callback, msg)
             delay = self.run_delay
             err = None if ok else self.error(exc)
@@ -458,7 +458,8 @@ class Driver:
             frame = {"ev": "frame", "task": task["name"], "index": i,
                      "stamp_ns": int(head["stamp_ns"]), "ok": ok, "seconds": wall,
                      "cpu_seconds": cpu, "run_delay": delay, "error": err, "clouds": [],
-                     "markers": [], "publishes": [], "ros_seconds": self.ros_seconds()}
+                     "markers": [], "publishes": []}
+            frame["ros_seconds"], frame["ros_checked"] = self.ros_costs()
             self._collect(frame)
             logs = self.drain_logs() + extra_logs
             if note:
@@ -497,24 +498,34 @@ class Driver:
             del msg
             answered = bool(self.harness.drain())
             self.drain_logs()
-            self.ros_seconds()
+            self.ros_costs()
             self.emit({"ev": "retry", "task": task["name"], "index": i, "ok": ok,
                        "answered": answered})
 
-    def ros_seconds(self) -> dict[str, float]:
+    def ros_costs(self) -> tuple[dict[str, float], dict[str, int]]:
         """Seconds the stand-in's setters, ``publish`` and ``point_cloud2`` took since the last
-        call (``_ros_msg.SECONDS``, then cleared); the parent validates what comes back."""
+        call (``_ros_msg.SECONDS``), and the elements its setters checked for Humble's
+        per-element loop (``_ros_msg.CHECKED``), both then cleared; the parent validates what
+        comes back.
+
+        Returns:
+            ``(seconds, checked)``, by part; empty on real rclpy.
+        """
         mod = sys.modules.get("_ros_msg")
-        out: dict[str, float] = {}
+        seconds: dict[str, float] = {}
+        checked: dict[str, int] = {}
         try:
             with self.g.harness():
                 for k, v in list(dict(mod.SECONDS).items())[:8] if mod else []:
-                    out[str(k)[:40]] = float(v)
+                    seconds[str(k)[:40]] = float(v)
+                for k, v in list(dict(getattr(mod, "CHECKED", {})).items())[:8] if mod else []:
+                    checked[str(k)[:40]] = int(v)
                 if mod:
                     mod.SECONDS.clear()
+                    getattr(mod, "CHECKED", {}).clear()
         except Exception:  # noqa: BLE001 - the student's process may have replaced it
-            return {}
-        return out
+            return {}, {}
+        return seconds, checked
 
     def _collect(self, frame: dict[str, Any]) -> None:
         pubs = self.harness.drain()

@@ -835,6 +835,9 @@ class _Run:
         if isinstance(ros, dict):  # the stand-in's own timing: only words in the lag output
             fr.ros_seconds = {_s(k, 40): min(_finite(v), fr.seconds)
                               for k, v in list(ros.items())[:8]}
+        checked = ev.get("ros_checked")
+        if isinstance(checked, dict):  # charged at the rubric's rate by the lag check
+            fr.checked = sum(max(0, _int(v)) for v in list(checked.values())[:8])
         if not fr.ok:
             fr.error = self._error(ev.get("error"))
         for c in _list(ev.get("clouds"))[:100]:

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ast_grep_py import SgRoot
 
-if TYPE_CHECKING:
-    from grader.scan.engine import Finding, ScanReport
+from grader.scan.findings import Finding, ScanReport, read_source
 
 
 @dataclass(frozen=True)
@@ -160,7 +159,6 @@ def local_import_closure(
     Returns:
         Resolved absolute paths, the entry first, then the rest sorted.
     """
-    from grader.scan.engine import read_source  # local: engine imports this module
 
     root = Path(root).resolve()
     entry = (root / entry).resolve() if not Path(entry).is_absolute() else Path(entry).resolve()

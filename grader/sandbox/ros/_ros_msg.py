@@ -11,7 +11,9 @@ The driver (not students) may hand a uint8[] field a buffer without a copy throu
 The distro is ``ROS_DISTRO`` (the rubric's ``ros`` key): under ``jazzy`` the setters skip
 their checks unless ``ROS_PYTHON_CHECK_FIELDS=1``, as Jazzy's generated code does. Sequence
 setters, ``publish`` and the ``point_cloud2`` helpers add their own run time to
-:data:`SECONDS`, which the driver reads and clears after every callback.
+:data:`SECONDS`; the elements Humble's setters would check one by one in Python are checked
+here at C speed and counted in :data:`CHECKED` instead of re-enacted (the parent charges them
+at the rubric's rate). The driver reads and clears both after every callback.
 """
 
 from __future__ import annotations
@@ -48,6 +50,12 @@ _CHECK = __debug__ and (DISTRO != "jazzy" or os.environ.get("ROS_PYTHON_CHECK_FI
 # Seconds spent in message setters ("setters"), Publisher.publish ("publish") and the
 # sensor_msgs_py.point_cloud2 helpers ("point_cloud2") since the driver last cleared it.
 SECONDS: dict[str, float] = {}
+# Elements the setters checked that Humble's generated code checks one Python step at a time
+# (``all(isinstance(v, int) for v in value)`` and its range loop: millions for a bytes cloud),
+# by SECONDS kind, since the driver last cleared it. They are checked the fast way and counted,
+# not re-enacted: the parent charges the count at the rubric's nominal rate, so this cost does
+# not ride on the machine's clock (pure-Python time moves 17-28% between grades).
+CHECKED: dict[str, int] = {}
 _depth = [0]  # nested timed calls (create_cloud setting data) count once, to the outer one
 
 
@@ -115,6 +123,69 @@ def _scalar_checks(name: str, typ: str) -> list[tuple[Callable[[Any], bool], str
     kind = "an unsigned integer" if lo == 0 else "an integer"
     return [(lambda v: isinstance(v, int), f"The '{name}' field must be of type 'int'"),
             (lambda v: lo <= v <= hi, f"The '{name}' field must be {kind} in [{lo}, {hi}]")]
+
+
+def _fast_check(elem: Any) -> Callable[[Any], bool]:
+    """Return a test that says, at C speed, when every element of a sequence passes rosidl's
+    check for ``elem`` (a base type name or a message class).
+
+    False means "not shown here", never "fails": the caller then runs the element check itself,
+    so every failure (and every odd type: int or str subclasses, mixed types) keeps Humble's
+    exact semantics and text.
+
+    Args:
+        elem: The element type (a sequence's strings are unbounded in the stand-in's types).
+
+    Returns:
+        The test, taking the sequence.
+    """
+    if not isinstance(elem, str):
+        return lambda value: all(issubclass(t, elem) for t in set(map(type, value)))
+    if elem in _INT_RANGE:
+        lo, hi = _INT_RANGE[elem]
+
+        def ints(value: Any) -> bool:
+            if isinstance(value, memoryview) and (value.format != "B" or value.ndim != 1):
+                return False
+            if not isinstance(value, (bytes, bytearray, memoryview)):
+                if not set(map(type, value)) <= {int, bool}:
+                    return False
+            elif lo <= 0 and hi >= 255:
+                return True  # every byte is an int in [0, 255]
+            return not value or (lo <= min(value) and max(value) <= hi)
+
+        return ints
+    if elem in _FLOAT_MAX:
+        mx = _FLOAT_MAX[elem]
+
+        def floats(value: Any) -> bool:
+            if not set(map(type, value)) <= {float}:
+                return False
+            import numpy
+
+            a = numpy.fromiter(value, dtype=numpy.float64, count=len(value))
+            # rosidl's range test lets NaN and the infinities through
+            return not bool(((numpy.abs(a) > mx) & ~numpy.isinf(a)).any())
+
+        return floats
+    one = {"bool": bool, "string": str, "byte": bytes}[elem]
+
+    def others(value: Any) -> bool:
+        if not set(map(type, value)) <= {one}:
+            return False
+        return elem != "byte" or set(map(len, value)) <= {1}
+
+    return others
+
+
+def _checked(value: Any, fast: Callable[[Any], bool], ok: Callable[[Any], bool]) -> bool:
+    """Whether every element of ``value`` passes ``ok``, shown by ``fast`` when it can (the
+    elements are then counted in :data:`CHECKED`, to be charged at the rubric's rate) and
+    otherwise by ``ok`` on each, as Humble does (and timed, as it runs)."""
+    if fast(value):
+        CHECKED["setters"] = CHECKED.get("setters", 0) + len(value)
+        return True
+    return all(ok(v) for v in value)
 
 
 class _Field(property):
@@ -193,6 +264,7 @@ def seq(name: str, elem: Any, bound: int = 0) -> _Field:
     lim = f" with length <= {bound}" if bound else ""
     text = f"The '{name}' field must be a set or sequence{lim} and each value {what}"
     tc = _TYPECODE.get(elem) if isinstance(elem, str) else None
+    fast = _fast_check(elem)
 
     @timed("setters")
     def fset(self: Any, value: Any) -> None:
@@ -204,9 +276,10 @@ def seq(name: str, elem: Any, bound: int = 0) -> _Field:
             setattr(self, priv, value)
             return
         # Humble checks every element in Python even for bytes (seconds for a full-size
-        # cloud); doing the same keeps a student's publishing cost what it is under ROS.
+        # cloud): that cost is the student's under ROS, so it is counted and charged at the
+        # rubric's rate (CHECKED), not re-enacted on this machine's clock.
         if _CHECK and not (_is_seq(value) and (not bound or len(value) <= bound)
-                              and all(ok(v) for v in value)):
+                              and _checked(value, fast, ok)):
             raise AssertionError(text)
         if tc is None:
             setattr(self, priv, value)
@@ -233,6 +306,7 @@ def fixed(name: str, elem: Any, size: int) -> _Field:
         what = f"of type '{cls.__name__}'"
     text = f"The '{name}' field must be a set or sequence with length {size} and each value {what}"
     dtype = _np_dtype(elem) if isinstance(elem, str) and elem in _TYPECODE else None
+    fast = _fast_check(elem)
 
     @timed("setters")
     def fset(self: Any, value: Any) -> None:
@@ -247,7 +321,8 @@ def fixed(name: str, elem: Any, size: int) -> _Field:
                     raise AssertionError(f"The '{name}' numpy.ndarray() must have a size of {size}")
                 setattr(self, priv, value)
                 return
-        if _CHECK and not (_is_seq(value) and len(value) == size and all(ok(v) for v in value)):
+        if _CHECK and not (_is_seq(value) and len(value) == size
+                           and _checked(value, fast, ok)):
             raise AssertionError(text)
         if dtype is not None:
             import numpy

@@ -1,8 +1,9 @@
-"""sensor_msgs_py.point_cloud2 with ROS 2 Humble's API and behaviour (numpy structured arrays)."""
+"""sensor_msgs_py.point_cloud2 as ROS 2 Humble has it (NumPy structured arrays), or Jazzy under ROS_DISTRO=jazzy."""
 
 from __future__ import annotations
 
 import array
+import os
 import sys
 from collections import namedtuple
 from collections.abc import Iterable
@@ -140,25 +141,29 @@ def dtype_from_fields(fields: Iterable[PointField],
     return np.dtype(dtype_dict)
 
 
-@timed("point_cloud2")
-def create_cloud(header: Header, fields: Iterable[PointField], points: Iterable) -> PointCloud2:
+def _create_cloud(header: Header, fields: Iterable[PointField], points: Iterable,
+                  point_step: int | None = None) -> PointCloud2:
     """Create a PointCloud2 from a structured or unstructured array or a list of tuples.
+
+    ``point_step`` (Jazzy's argument; Humble's create_cloud has none) pads each point to that
+    many bytes.
 
     Raises:
         AssertionError: The array's dtype disagrees with ``fields``, or it has more than 2 dims.
     """
+    dtype = dtype_from_fields(fields, point_step)
     if isinstance(points, np.ndarray):
         if points.dtype.names is None:
             assert all(fields[0].datatype == field.datatype for field in fields[1:]), \
                 "All fields need to have the same datatype. Pass a structured NumPy array " \
                 "with multiple dtypes otherwise."
-            points = unstructured_to_structured(points, dtype=dtype_from_fields(fields))
+            points = unstructured_to_structured(points, dtype=dtype)
         else:
-            assert points.dtype == dtype_from_fields(fields), \
+            assert points.dtype == dtype, \
                 "PointFields and structured NumPy array dtype do not match for all fields! " \
                 "Check their field order, names and types."
     else:
-        points = np.array(list(map(tuple, points)), dtype=dtype_from_fields(fields))
+        points = np.array(list(map(tuple, points)), dtype=dtype)
     assert len(points.shape) <= 2, \
         "Too many dimensions for organized cloud! " \
         "Points can only be organized in max. two dimensional space"
@@ -181,6 +186,30 @@ def create_cloud(header: Header, fields: Iterable[PointField], points: Iterable)
         row_step=(points.dtype.itemsize * width))
     cloud.data = array_array
     return cloud
+
+
+if os.environ.get("ROS_DISTRO", "humble") == "jazzy":
+    @timed("point_cloud2")
+    def create_cloud(header: Header, fields: Iterable[PointField], points: Iterable,
+                     point_step: int | None = None) -> PointCloud2:
+        """Create a PointCloud2 (Jazzy's signature: ``point_step`` pads each point).
+
+        Raises:
+            AssertionError: The array's dtype disagrees with ``fields``, or it has more than
+                2 dims.
+        """
+        return _create_cloud(header, fields, points, point_step)
+else:
+    @timed("point_cloud2")
+    def create_cloud(header: Header, fields: Iterable[PointField], points: Iterable) -> PointCloud2:
+        """Create a PointCloud2 (Humble's signature: no ``point_step``; passing one raises
+        ``TypeError`` as Humble does).
+
+        Raises:
+            AssertionError: The array's dtype disagrees with ``fields``, or it has more than
+                2 dims.
+        """
+        return _create_cloud(header, fields, points)
 
 
 @timed("point_cloud2")
