@@ -20,7 +20,13 @@ from grader.evidence import ProbeSpec, RunEvidence
 from grader.recordings.decoded import FrameTruth, RecordingTruth
 from grader.resources import cache_dir, data_root, recordings_dir, reference_dir
 from grader.results import DeductionResult
-from grader.sampling import BUDGET_SHARE, FEWER_SHARE, PROBE_SHARE, TIMING_SHARE
+from grader.sampling import (
+    BUDGET_SHARE,
+    FEWER_SHARE,
+    HANG_FLOOR_SECONDS,
+    PROBE_SHARE,
+    TIMING_SHARE,
+)
 from grader.sandbox.hold import Hold
 from grader.sandbox.protocol import SETUP_NOTES, frame_files
 from grader.timing_runs import (
@@ -390,9 +396,11 @@ class Pipeline:
             t0 += waited  # the wait for a turn is not the node's budget
         if tasks:
             self.progress.step("run", f"{self.located.graded_file} on the timing frames")
-            # Capped, so a node too slow even for the timing frames leaves time for a sample.
+            # Capped, so a node too slow even for the timing frames leaves time for a sample;
+            # past its first frame a hang is stopped by the node's own speed, and not restarted.
             capped = dataclasses.replace(
-                limits, submission_seconds=TIMING_SHARE * limits.submission_seconds)
+                limits, submission_seconds=TIMING_SHARE * limits.submission_seconds,
+                hang_floor_seconds=HANG_FLOOR_SECONDS, restart_after_hang=False)
             student = first_run(
                 lambda n, cap: run_job(self._job(self._timing_tasks(tasks, n), [],
                                                  _capped(capped, cap)),

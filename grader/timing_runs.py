@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grader.evidence import RecordingRun, RunEvidence
+from grader.sampling import hung
 
 MAX_RUNS = 4  # timing runs of a node: the first and up to three more
 # The reference's: it is the yardstick every cost is divided by, and cheap (a second or two
@@ -74,7 +75,8 @@ def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT
     so a node that keeps state (a throttle, a frame counter) behaves as in its first run, and
     nothing a later run does reaches what is graded: the evidence stays the first run's, with
     each frame's charged seconds of every run (``FrameRun.costs``) where that frame ended the
-    same way (no error, and published or not as in the first run).
+    same way (no error, and published or not as in the first run). A subject whose first run
+    hung is not run again: the hang is charged once, and would only hold the machine again.
 
     Args:
         subjects: The nodes, each with its first run done.
@@ -90,6 +92,8 @@ def repeat_timing(subjects: list[Subject], name: str, *, seconds: float = REPEAT
             continue
         for f in rec.frames:
             f.costs = [f.charged] if f.ok else []
+        if any(hung(f) for f in rec.frames):
+            continue
         frame_wall = float(np.median([f.seconds for f in rec.frames]))
         start = max(0.0, sub.took - sum(f.seconds for f in rec.frames))  # worker start, end
         state.append({"sub": sub, "rec": rec, "wall": frame_wall, "start": start, "spent": 0.0})

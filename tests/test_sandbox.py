@@ -60,12 +60,12 @@ def test_exception_on_some_frames(tmp_path):
     assert ev.restarts == 0
 
 
-def _misbehave(tmp_path, what, frames=4, **kw):
+def _misbehave(tmp_path, what, frames=4, replace_extra=None, **kw):
     job = make_job(
         tmp_path,
         "misbehave_node",
         frames=frames,
-        replace={'BEHAVIOUR = "none"': f'BEHAVIOUR = "{what}"'},
+        replace={'BEHAVIOUR = "none"': f'BEHAVIOUR = "{what}"', **(replace_extra or {})},
         **kw,
     )
     return run_job(job)
@@ -350,3 +350,43 @@ def test_functional_main_node(tmp_path):
     assert ev.node_class == "Node" and ev.subscriptions[0]["topic"] == "/oakd/points"
     frames = ev.recordings["rec"].frames
     assert [[p.summary.get("data") for p in f.publishes] for f in frames] == [["16"], ["16"]]
+
+
+# -- the timing run's hang bound (Limits.hang_floor_seconds, restart_after_hang) -------------
+def _timing_limits(**kw) -> Limits:
+    return Limits(callback_seconds=20, submission_seconds=120, hang_floor_seconds=1.0,
+                  restart_after_hang=False, **kw)
+
+
+def test_a_hang_after_a_finished_frame_is_stopped_by_the_nodes_own_speed(tmp_path):
+    # Frame 0 finished in milliseconds: frame 1's loop is stopped at the 1 s floor, not at the
+    # rubric's 20 s, and the frames after it are not run (a hang ends the timing run).
+    t0 = time.monotonic()
+    ev = _misbehave(tmp_path, "loop", limits=_timing_limits())
+    rec = ev.recordings["rec"]
+    assert [(f.index, f.ok) for f in rec.frames] == [(0, True), (1, False)]
+    err = rec.frames[1].error
+    assert err.kind == "timeout" and "within 1 s" in err.message, err.message
+    assert err.text == "while True:"
+    assert rec.stopped is not None and "an earlier frame hung" in rec.stopped.message
+    assert ev.restarts == 0 and time.monotonic() - t0 < 15
+
+
+def test_a_hang_that_swallows_the_alarm_is_killed_by_the_same_bound_and_not_restarted(tmp_path):
+    t0 = time.monotonic()
+    ev = _misbehave(tmp_path, "stubborn_loop", limits=_timing_limits())
+    rec = ev.recordings["rec"]
+    assert [(f.index, f.ok) for f in rec.frames] == [(0, True), (1, False)]
+    err = rec.frames[1].error
+    assert err.kind == "timeout" and "within 1 s" in err.message and "killed" in err.message
+    assert rec.stopped is not None and "an earlier frame hung" in rec.stopped.message
+    assert ev.restarts == 0 and time.monotonic() - t0 < 15  # 1 s and the kill's 3 s grace
+
+
+def test_the_first_frame_keeps_the_rubrics_limit(tmp_path):
+    # No frame has finished yet: nothing says how fast the node is, so the rubric's limit holds.
+    ev = _misbehave(tmp_path, "loop", replace_extra={"BAD_FRAME = 1": "BAD_FRAME = 0"},
+                    limits=dataclasses.replace(_timing_limits(), callback_seconds=3))
+    rec = ev.recordings["rec"]
+    assert [(f.index, f.ok) for f in rec.frames] == [(0, False)]
+    assert "within 3 s" in rec.frames[0].error.message

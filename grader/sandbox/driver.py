@@ -19,7 +19,12 @@ import numpy as np
 
 from grader.sandbox.encode import ArrayStore, config_json, encode_published, encode_value
 from grader.sandbox.guards import Guards, Seeder, SimClock
-from grader.sandbox.protocol import MAX_LOGS_PER_FRAME, MAX_PUBLISHES_PER_FRAME, MAX_STR
+from grader.sandbox.protocol import (
+    MAX_LOGS_PER_FRAME,
+    MAX_PUBLISHES_PER_FRAME,
+    MAX_STR,
+    own_speed_limit,
+)
 
 DEFAULT_TOPIC = "/oakd/points"
 HOLD_POLL = 0.05  # seconds between looks at hold.flag while held
@@ -65,6 +70,14 @@ class Driver:
         self.store = store
         self.emit = emit
         self.limit = float(job["limits"]["callback_seconds"])
+        floor = job["limits"].get("hang_floor_seconds")
+        self.floor = None if floor is None else float(floor)
+        # The wall seconds of the job's slowest frame that finished, this worker's and its
+        # predecessors' (the runner says theirs in resume.json): a frame's calls are stopped
+        # as the parent stops them (own_speed_limit).
+        slowest = resume.get("slowest")
+        self.slowest = None if slowest is None else float(slowest)
+        self.armed_limit = self.limit  # the limit of the call running now
         self.module: Any = None
         self.node: Any = None
         self.harness: Any = None
@@ -77,11 +90,21 @@ class Driver:
     # -- timing ---------------------------------------------------------------------------
     def _on_alarm(self, signum: int, frame: Any) -> None:
         if self._armed:
-            raise CallbackTimeout(f"did not finish within {self.limit:g} s")
+            raise CallbackTimeout(f"did not finish within {self.armed_limit:g} s")
+
+    def call_frame(self, fn: Callable[..., Any], *args: Any
+                   ) -> tuple[bool, Any, BaseException | None, float, float]:
+        """Call a frame's callback or timer under the frame's limit (:func:`own_speed_limit`);
+        returns what :meth:`call` does."""
+        self.armed_limit = own_speed_limit(self.slowest, self.floor, self.limit)
+        try:
+            return self.call(fn, *args)
+        finally:
+            self.armed_limit = self.limit
 
     def call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any
              ) -> tuple[bool, Any, BaseException | None, float, float]:
-        """Call student code under the per-call limit.
+        """Call student code under the per-call limit (``armed_limit``).
 
         The CPU seconds are the whole process's (every thread); ``self.run_delay`` is left
         holding the seconds the calling thread waited to be scheduled (another process had
@@ -97,7 +120,7 @@ class Driver:
         self._armed = True
         with self.g.harness():
             # Re-raise every second after the first expiry, for code that swallows it once.
-            signal.setitimer(signal.ITIMER_REAL, self.limit, 1.0)
+            signal.setitimer(signal.ITIMER_REAL, self.armed_limit, 1.0)
         try:
             value = fn(*args, **kwargs)
             ok, exc = True, None
@@ -418,7 +441,7 @@ class Driver:
             # with the arrivals, i.e. 1/rate faster than the stamps; anchored at the first stamp.
             self.harness.set_time_ns(stamp0 + int(arrivals[i] * 1e9))
             self.ros_costs()  # what came before this callback is not its own
-            ok, _, exc, wall, cpu = self.call(sub.callback, msg)
+            ok, _, exc, wall, cpu = self.call_frame(sub.callback, msg)
             delay = self.run_delay
             err = None if ok else self.error(exc)
             del msg
@@ -443,7 +466,7 @@ class Driver:
                         t.last_fired_ns = self.harness.now_ns()
                     except Exception:  # noqa: BLE001 - a stand-in without the attribute
                         pass
-                    tok, _, texc, tw, tc = self.call(t.callback)
+                    tok, _, texc, tw, tc = self.call_frame(t.callback)
                     wall += tw
                     cpu += tc
                     known = delay >= 0 and self.run_delay >= 0
@@ -470,6 +493,8 @@ class Driver:
                 self.answered = True
             elif ok:
                 silent.append(i)
+            if ok:
+                self.slowest = wall if self.slowest is None else max(self.slowest, wall)
             self.emit(frame)
         self.retry_silent(ti, task, frames, heads, silent, stamp0, arrivals[-1])
 
@@ -494,7 +519,7 @@ class Driver:
             self.seeder.seed(int(self.job["seed"]), ti, i)
             self.clock.arrive(due)
             self.harness.set_time_ns(stamp0 + int(due * 1e9))
-            ok, _, _, _, _ = self.call(sub.callback, msg)
+            ok, _, _, _, _ = self.call_frame(sub.callback, msg)
             del msg
             answered = bool(self.harness.drain())
             self.drain_logs()

@@ -37,11 +37,37 @@ class Limits:
     open_files: int = 256
     max_restarts: int = 3
     output_mb: int = 256  # everything the worker writes under out/
+    # Set (the timing run): once a frame (its callback and timers) of the job has finished, a
+    # later one is stopped as a hang after HANG_FACTOR times the slowest finished so far, never
+    # sooner than this nor later than callback_seconds (own_speed_limit). None: always
+    # callback_seconds; the first frame keeps it too, so a slow but honest node is not hung.
+    hang_floor_seconds: float | None = None
+    # False (the timing run): a hang (a call stopped by a time limit, in the worker or by a
+    # kill) ends the run with no restart; the frames left are not run.
+    restart_after_hang: bool = True
 
 
 # A frame still running this many times the node's planned time for it when the budget runs
 # out is charged as a hang; a frame stopped sooner was only slow, and is cut (not judged).
 HANG_FACTOR = 5.0
+
+
+def own_speed_limit(slowest: float | None, floor: float | None, limit: float) -> float:
+    """Seconds a call of a frame may run before it is stopped as a hang, the worker's alarm
+    and the parent's kill alike (:attr:`Limits.hang_floor_seconds`).
+
+    Args:
+        slowest: The wall seconds of the job's slowest frame that finished (None: none yet).
+        floor: :attr:`Limits.hang_floor_seconds` (None: the node's speed is not used).
+        limit: The rubric's callback limit (``callback_seconds``).
+
+    Returns:
+        ``limit`` until a frame finished, then :data:`HANG_FACTOR` times ``slowest``, at least
+        ``floor`` and at most ``limit``.
+    """
+    if floor is None or slowest is None:
+        return limit
+    return min(limit, max(floor, HANG_FACTOR * slowest))
 
 
 @dataclass
@@ -203,6 +229,7 @@ def job_to_json(job: SandboxJob, probes_encoded: list[dict[str, Any]], scratch: 
             "memory_mb": int(job.limits.memory_mb),
             "open_files": int(job.limits.open_files),
             "output_mb": int(job.limits.output_mb),
+            "hang_floor_seconds": job.limits.hang_floor_seconds,
         },
         "banned_modules": list(job.banned_modules),
         "engine": job.engine,

@@ -55,6 +55,7 @@ from grader.sandbox.protocol import (  # noqa: F401 - FrameTask, Limits re-expor
     frame_files,
     job_to_json,
     loads_line,
+    own_speed_limit,
 )
 
 __all__ = ["FrameTask", "Limits", "SandboxJob", "run_job"]
@@ -67,6 +68,14 @@ _ARRAY_NAME = re.compile(r"^arrays/a\d{1,3}_\d{5,8}\.npy$")
 _FAULT_LINE = re.compile(r'^\s*File "(.+)", line (\d+) in (.+)$')
 _PHASES = {"import", "construct", "frame", "timer", "probe", "retry"}
 _FEEDING = ("frame", "timer", "retry")  # phases that feed a frame task's clouds
+# Why the frames after a hang are not run when a hang ends the run (the timing run's).
+HANG_ENDS_RUN = "not run: an earlier frame hung, and a hang ends the timing run"
+
+
+def _with_grace(limit: float) -> float:
+    """When the parent kills a call whose limit is ``limit``: the worker's own alarm had its
+    chance (it re-raises every second, for code that swallows it once)."""
+    return limit + max(3.0, 0.25 * limit)
 
 
 def run_job(job: SandboxJob, *,
@@ -207,7 +216,7 @@ class _Run:
         self.constructs = 0
         self.tails: list[str] = []
         self.limit = float(job.limits.callback_seconds)
-        self.grace = max(3.0, 0.25 * self.limit)
+        self.hung = False  # a call of this worker ended as a hang (restart_after_hang)
         # A batch's hold (grader.sandbox.hold): None outside a batch.
         self.hold = Hold.from_env()
         self.held_since: float | None = None
@@ -249,6 +258,10 @@ class _Run:
         probe_try = False
         while True:
             self._attempt(attempt, resume)
+            if self.hung:
+                # The worker stopped the hang itself (the frame is charged): the run ends there.
+                self._not_run(self._first_open(), HANG_ENDS_RUN)
+                break
             if self.fatal is not None and not self.fatal.get("student_ran"):
                 raise SandboxError(f"the worker failed before student code ran: "
                                    f"{self.fatal.get('message')}\n{self.fatal.get('traceback')}"
@@ -282,6 +295,9 @@ class _Run:
                 self.ev.stopped = err
                 self._not_run(nxt, f"not run: {err.message}")
                 break
+            if self.death[0] == "timeout" and not self.job.limits.restart_after_hang:
+                self._not_run(nxt, HANG_ENDS_RUN)
+                break
             if attempt - self.budget_restarts >= int(self.job.limits.max_restarts):
                 why = (f"not run: the worker died {attempt + 1} times "
                        f"(limit {self.job.limits.max_restarts} restarts); last: {err.message}")
@@ -311,7 +327,7 @@ class _Run:
 
     def _attempt(self, attempt: int, resume: dict[str, int]) -> None:
         (self.dir / "resume.json").write_text(
-            json.dumps({**resume, "attempt": attempt}), "utf-8")
+            json.dumps({**resume, "attempt": attempt, "slowest": self._slowest()}), "utf-8")
         events = self.out / "events.jsonl"
         self.running = None
         self.exit_call = None
@@ -319,6 +335,7 @@ class _Run:
         self.att_import = False
         self.seen_hello = False
         self.done = False
+        self.hung = False
         self.death: tuple[str | None, int | None] = (None, None)
         proc = subprocess.Popen(
             _command(self.dir), cwd=self.dir,
@@ -343,9 +360,11 @@ class _Run:
                 held = self._hold_tick(now)
                 if self.done and done_at is None:
                     done_at = now
-                if done_at is not None and now - done_at > 5.0:
+                if self.hung:
+                    reason = "hang"
+                elif done_at is not None and now - done_at > 5.0:
                     reason = "hung-exit"
-                elif self.running and now - self.running["t"] > self.limit + self.grace:
+                elif self.running and now - self.running["t"] > _with_grace(self.running["limit"]):
                     reason = "timeout"
                 elif held:
                     pass  # waiting between frames for another grade's timing: not its time
@@ -354,7 +373,7 @@ class _Run:
                 elif self._task_overrun(now):
                     reason = "task-budget"
                 if reason:
-                    self._kill(proc, dump=reason not in ("hung-exit", "task-budget"))
+                    self._kill(proc, dump=reason not in ("hung-exit", "task-budget", "hang"))
                     break
                 time.sleep(POLL)
             rc = proc.wait()
@@ -425,7 +444,7 @@ class _Run:
         what = self.running["phase"] if self.running else "the run"
         if reason == "timeout":
             err = StudentError("timeout", f"{what} did not finish within "
-                                          f"{self.limit:g} s; the worker was killed")
+                                          f"{self.running['limit']:g} s; the worker was killed")
         elif reason == "submission":
             err = StudentError("timeout", f"the whole run exceeded "
                                           f"{self.job.limits.submission_seconds:g} s")
@@ -548,6 +567,11 @@ class _Run:
         done = [f.seconds for f in self.frames.values() if f.ok]
         speed = min(done) if done else task.expected_seconds
         return speed is not None and r["t0"] + speed > end
+
+    def _slowest(self) -> float | None:
+        """The wall seconds of the job's slowest frame that finished, or None."""
+        done = [f.seconds for f in self.frames.values() if f.ok]
+        return max(done) if done else None
 
     def _in_frames(self) -> bool:
         """Whether the worker died feeding frames (the node up), not importing or probing."""
@@ -694,6 +718,8 @@ class _Run:
 
     # -- events ---------------------------------------------------------------------------
     def _event(self, line: bytes, attempt: int) -> None:
+        if self.hung:
+            return  # the run ends at the hang: nothing after it counts, in every grade alike
         try:
             ev = loads_line(line)
         except (ValueError, RecursionError):
@@ -745,12 +771,15 @@ class _Run:
         if phase not in _PHASES:
             raise _Bad("bad phase")
         now = time.monotonic()
-        r: dict[str, Any] = {"phase": phase, "t": now, "t0": now}
+        r: dict[str, Any] = {"phase": phase, "t": now, "t0": now, "limit": self.limit}
         if phase in _FEEDING:
             r["task_i"] = self._task_index(ev.get("task"))
             r["index"] = self._index(ev.get("index"), self.counts[r["task_i"]])
             if phase == "timer" and self.running and self.running.get("index") == r["index"]:
                 r["t0"] = self.running["t0"]
+            # Stopped as the worker's alarm stops it: by the frames finished before it.
+            r["limit"] = own_speed_limit(self._slowest(), self.job.limits.hang_floor_seconds,
+                                         self.limit)
         elif phase == "probe":
             r["index"] = self._index(ev.get("index"), len(self.job.probes))
         self.running = r
@@ -840,6 +869,7 @@ class _Run:
             fr.checked = sum(max(0, _int(v)) for v in list(checked.values())[:8])
         if not fr.ok:
             fr.error = self._error(ev.get("error"))
+            self.hung = fr.error.kind == "timeout" and not self.job.limits.restart_after_hang
         for c in _list(ev.get("clouds"))[:100]:
             pc = self._cloud(c)
             if pc is not None:
