@@ -42,7 +42,11 @@ def time_node(name: str, engine: str, ros: str, frames: int, tmp: Path) -> list[
         RuntimeError: The node did not import, construct or process a frame.
     """
     from grader import run as grader_run
-    from grader.pipeline import Pipeline
+    from grader.grade.jobs import forbidden
+    from grader.grade.limits import node_limits
+    from grader.grade.recordings import timing_frames
+    from grader.grade.setting import Setting
+    from grader.grade.submission import take_in
     from grader.progress import Progress
     from grader.rubric import load_rubric
     from grader.sandbox.runner import FrameTask, SandboxJob, run_job
@@ -54,20 +58,21 @@ def time_node(name: str, engine: str, ros: str, frames: int, tmp: Path) -> list[
     work = tmp / f"{name}-{engine}"
     work.mkdir(parents=True)
     work.chmod(0o711)
-    p = Pipeline(opts, work, Progress.quiet(), {})
-    p.ros_distro = ros
-    if not p.intake():
-        raise RuntimeError(f"{name}: {p.intake_error}")
-    frames_dir = p.timing_frames()
-    loc = p.located
-    job = SandboxJob(workspace=p.workspace.root, module_file=loc.graded_file,
+    setting = Setting.of(opts, work, Progress.quiet())
+    setting.ros_distro = ros
+    intake = take_in(setting, {})
+    if not intake.opened:
+        raise RuntimeError(f"{name}: {intake.error}")
+    frames_dir = timing_frames(setting).frames_dir
+    loc = intake.located
+    job = SandboxJob(workspace=intake.workspace.root, module_file=loc.graded_file,
                      module_name=loc.module_name, import_roots=list(loc.import_roots),
                      node_class=loc.node_class, pipeline_class=loc.pipeline_class,
                      pipeline_module=getattr(loc, "pipeline_module", None),
                      frame_tasks=[FrameTask(name="timing", frames_dir=frames_dir,
                                             max_frames=frames, rate=0.5)],
-                     seed=rubric.seed, limits=p._limits(), forbidden_paths=p._forbidden(),
-                     engine=engine, ros_distro=ros)
+                     seed=rubric.seed, limits=node_limits(setting),
+                     forbidden_paths=forbidden(setting), engine=engine, ros_distro=ros)
     ev = run_job(job)
     run = ev.recordings.get("timing")
     if not ev.constructed or run is None or not run.frames:

@@ -52,9 +52,9 @@ def _driver(argv: list[str]) -> int:
     """
     timings_path = Path(argv[0])
     cli_args = argv[1:]
-    from grader import pipeline as P
+    from grade_steps import graded_frames, wrap, wrap_checks
+
     from grader import run as R
-    from grader.checks.base import REGISTRY
     from grader.recordings import labels as L
 
     sec: dict[str, float] = {}
@@ -97,39 +97,30 @@ def _driver(argv: list[str]) -> int:
         pass
 
     def decoding(fn, key: str = "decode"):
-        def wrapper(self, *a, **k):
+        def wrapper(*a, **k):
             state["decoding"] = True
             t0 = now()
             try:
-                return fn(self, *a, **k)
+                return fn(*a, **k)
             finally:
                 state["decoding"] = False
                 add(key, t0)
         return wrapper
 
-    orig_load = P.Pipeline.load_recordings
+    def load_recordings(fn):
+        def wrapper(*a, **k):
+            out = decoding(fn)(*a, **k)
+            state["frames"] = graded_frames(a, out)
+            return out
+        return wrapper
 
-    def load_recordings(self):
-        out = decoding(orig_load)(self)
-        state["frames"] = sum(len(r.truth.frames) for r in self.recordings.values())
-        return out
-
-    P.Pipeline.load_recordings = load_recordings
-    P.Pipeline.timing_frames = decoding(P.Pipeline.timing_frames, "timing frames")
+    wrap("load_recordings", load_recordings)
+    wrap("timing_frames", lambda fn: decoding(fn, "timing frames"))
     for step, key in (("intake", "intake"), ("scan", "scan"), ("run_student", "student"),
                       ("run_reference", "reference")):
-        fn = getattr(P.Pipeline, step)
-        setattr(P.Pipeline, step, (lambda f, k: lambda self, *a, **kw: timed(k, f)(self, *a, **kw))(
-            fn, key))
+        wrap(step, (lambda k: lambda fn: timed(k, fn))(key))
 
-    orig_checks = P.Pipeline.run_checks
-
-    def run_checks(self):
-        for cid, fn in list(REGISTRY.items()):
-            REGISTRY[cid] = timed(f"check:{cid}", fn)
-        return orig_checks(self)
-
-    P.Pipeline.run_checks = run_checks
+    wrap_checks(lambda cid, check: timed(f"check:{cid}", check))
     for name in ("build_results", "write_results", "_render_report"):
         if hasattr(R, name):
             setattr(R, name, timed("report", getattr(R, name)))

@@ -98,9 +98,9 @@ def _driver(argv: list[str]) -> int:
     """Run the command line in this process with the sampler on; write the peaks as JSON."""
     out_path, top_n = Path(argv[0]), int(argv[1])
     cli_args = argv[2:]
-    from grader import pipeline as P
+    from grade_steps import wrap, wrap_checks
+
     from grader import run as R
-    from grader.checks.base import REGISTRY
 
     sampler = _Sampler()
     snaps: dict[str, list[tuple[str, float]]] = {}
@@ -131,15 +131,9 @@ def _driver(argv: list[str]) -> int:
     for step, key in (("intake", "intake"), ("scan", "scan"), ("load_recordings", "decode"),
                       ("timing_frames", "timing frames"), ("run_student", "student run"),
                       ("run_reference", "reference run")):
-        setattr(P.Pipeline, step, staged(key, getattr(P.Pipeline, step)))
-    orig_checks = P.Pipeline.run_checks
+        wrap(step, (lambda k: lambda fn: staged(k, fn))(key))
 
-    def run_checks(self):
-        for cid, fn in list(REGISTRY.items()):
-            REGISTRY[cid] = staged(f"check:{cid}", fn)
-        return orig_checks(self)
-
-    P.Pipeline.run_checks = run_checks
+    wrap_checks(lambda cid, check: staged(f"check:{cid}", check))
     R._render_report = staged("report + pictures", R._render_report)
     R.write_results = staged("results", R.write_results)
 

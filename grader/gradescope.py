@@ -240,7 +240,7 @@ def prepare(rubric: Rubric, root: Path, quick: bool = False) -> None:
     and decode caches, lock files away."""
     from types import SimpleNamespace
 
-    from grader.pipeline import load_recording, recording_paths
+    from grader.grade.recordings import load_recording, recording_paths
     from grader.progress import Progress
     from grader.recordings.framecache import cached_frames
     from grader.resources import cache_dir

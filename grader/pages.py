@@ -40,7 +40,7 @@ def write_pages(results: dict[str, Any], context: dict[str, Any], out_dir: Path)
 
     Args:
         results: The results document.
-        context: ``Pipeline.report_context()``, or ``{"fault": traceback}``.
+        context: ``grader.grade.meta.report_context(outcome)``, or ``{"fault": traceback}``.
         out_dir: The output folder.
 
     Returns:

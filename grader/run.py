@@ -62,7 +62,7 @@ def grade(opts: GradeOptions) -> Graded:
     Returns:
         What was graded. A grader fault is caught and written as a fault result.
     """
-    from grader import pipeline  # the heavy imports live there
+    from grader.grade import steps  # the heavy imports live there
 
     started = time.monotonic()
     progress = opts.progress or Progress.for_stream(sys.stderr)
@@ -80,34 +80,36 @@ def grade(opts: GradeOptions) -> Graded:
         # in files under tmp, mapped, until the report is written (grader.spill).
         # The cache is held while the grade reads it: `grader cache prune` waits for it.
         with in_use(), spilling(tmp):
-            graded = _grade(opts, pipeline, tmp, progress, meta, started)
+            graded = _grade(opts, steps, tmp, progress, meta, started)
             _render_report(graded, opts)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return graded
 
 
-def _grade(opts: GradeOptions, pipeline: Any, tmp: Path, progress: Progress,
+def _grade(opts: GradeOptions, steps: Any, tmp: Path, progress: Progress,
            meta: dict[str, Any], started: float) -> Graded:
-    """The pipeline's run and ``results.json``; a grader fault written as a fault result."""
+    """The grade's steps and ``results.json``; a grader fault written as a fault result."""
+    from grader.grade.meta import extra_meta, report_context
+
     try:
         _check_modules()
-        state = pipeline.Pipeline(opts, tmp, progress, meta)
-        checks, deductions, review, output = state.run()
+        outcome = steps.grade_submission(opts, tmp, progress, meta)
         doc = build_results(
             opts.rubric,
-            checks,
-            deductions,
-            meta=meta | state.extra_meta(),
-            review=review,
-            output=output,
+            outcome.checks,
+            outcome.deductions,
+            meta=meta | extra_meta(outcome),
+            review=outcome.review,
+            output=outcome.output,
             execution_time=time.monotonic() - started,
         )
         from grader.checkoff.record import apply_recorded
 
         doc = apply_recorded(doc, opts.out)  # a regrade keeps the TA's recorded checkoff
         path = write_results(doc, opts.out)
-        graded = Graded(doc, path, checks, state.evidence, state.report_context(), False)
+        graded = Graded(doc, path, outcome.checks, outcome.run.evidence,
+                        report_context(outcome), False)
     except Exception as exc:  # the grader broke: say so, charge nothing
         why = f"{type(exc).__name__}: {exc}"
         tb = traceback.format_exc()

@@ -6,14 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-# Of the time left after the timing and probe runs; the rest covers the worker's start and
-# frames slower than the timing ones (a plan too big for the node only cuts its last frames).
-BUDGET_SHARE = 0.85
-FEWER_SHARE = 0.95  # the same, for one frame a recording: one worker start, no spread
-TIMING_SHARE = 1 / 3  # of the submission's budget the timing run may use at most
-# Of the submission's budget, what the probes (method calls on test points, a fresh node) may
-# use at most: seconds for a sound node, so only a method that hangs ever meets it.
-PROBE_SHARE = 0.2
+# The shares of the submission's budget each job gets are grader.grade.budget's.
 MAX_STRIDE = 1 << 10
 # A frame (callback or timer) of the recordings' run is stopped as a hang after HANG_FACTOR
 # times the node's planned time for it (grader.sandbox.protocol), never sooner than this: the

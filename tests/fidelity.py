@@ -113,7 +113,7 @@ def run_both(submission: Path, tmp: Path, rubric: Path, bags: Path,
 
     Args:
         submission: What ``grader run`` would be given.
-        tmp: The pipeline's temporary folder (made here).
+        tmp: The grade's temporary folder (made here).
         rubric: The rubric file.
         bags: The ``--bags`` folder.
         forbid: More paths the worker must not read.
@@ -123,7 +123,10 @@ def run_both(submission: Path, tmp: Path, rubric: Path, bags: Path,
         ``{"intake_error": text}`` or ``{"not_run": why}`` when the grader runs no node at all.
     """
     from grader import run as grader_run
-    from grader.pipeline import Pipeline
+    from grader.grade import checking, recordings, student_run
+    from grader.grade.recordings import TimingFrames
+    from grader.grade.setting import Setting
+    from grader.grade.submission import scan_submission, take_in
     from grader.progress import Progress
     from grader.rubric import load_rubric
 
@@ -134,22 +137,23 @@ def run_both(submission: Path, tmp: Path, rubric: Path, bags: Path,
                                    forbidden_extra=list(forbid or []))
     tmp.mkdir(parents=True, exist_ok=True)
     tmp.chmod(0o711)
-    p = Pipeline(opts, tmp, Progress.quiet(), {})
+    setting = Setting.of(opts, tmp, Progress.quiet())
     out: dict[str, Any] = {}
     t0 = time.monotonic()
-    if not p.intake():
-        return {"intake_error": p.intake_error}
-    p.scan()
-    if not p.located.graded_file:
-        return {"not_run": p.located.nothing_gradable or "nothing gradable was found"}
-    p.load_recordings()
+    intake = take_in(setting, {})
+    if not intake.opened:
+        return {"intake_error": intake.error}
+    scan = scan_submission(setting, intake)
+    if not intake.located.graded_file:
+        return {"not_run": intake.located.nothing_gradable or "nothing gradable was found"}
+    graded = recordings.load_recordings(setting)
     out["prep_seconds"] = round(time.monotonic() - t0, 2)
     for engine in ENGINES:
-        p.engine = engine
+        setting.engine = engine
         t0 = time.monotonic()
-        p.run_student(None)
-        checks = p.run_checks()
-        out[engine] = summary(p.evidence, checks)
+        run = student_run.run_student(setting, intake, graded, TimingFrames())
+        checks = checking.run_checks(setting, scan, run, graded, TimingFrames())
+        out[engine] = summary(run.evidence, checks)
         out[f"{engine}_seconds"] = round(time.monotonic() - t0, 2)
     return out
 

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from graderun import RECORDINGS, grader  # noqa: E402
 
 from grader import cache  # noqa: E402
-from grader.pipeline import load_recording  # noqa: E402
+from grader.grade.recordings import load_recording  # noqa: E402
 from grader.recordings.model import DEFAULT_TOPIC  # noqa: E402
 
 

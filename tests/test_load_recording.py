@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from graderun import bags
 
-from grader.pipeline import load_recording
+from grader.grade.recordings import load_recording
 from grader.recordings import framecache
 from grader.recordings.cloud import decode_cloud
 from grader.recordings.labels import label_points

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from types import SimpleNamespace
 
-from grader.pipeline import recording_paths
+from grader.grade.recordings import recording_paths
 from grader.progress import Progress
 from grader.recordings.generate import ensure_full, is_full_current
 from grader.resources import cache_dir, recordings_dir
@@ -50,7 +50,8 @@ def test_default_is_the_1280x720_copy_rendered_into_the_cache() -> None:
 def test_timing_frames_cache_only_the_frames_timed_unless_the_whole_is_cached(tmp_path: Path):
     import dataclasses
 
-    from grader.pipeline import Pipeline, load_recording
+    from grader.grade.recordings import load_recording, timing_frames
+    from grader.grade.setting import Setting
     from grader.recordings.framecache import complete_cache
 
     rubric = load_rubric()
@@ -58,11 +59,11 @@ def test_timing_frames_cache_only_the_frames_timed_unless_the_whole_is_cached(tm
     root = tmp_path / "frames"
     opts = SimpleNamespace(rubric=rubric, frame_cache=root)
     path = ensure_full("rgbd_bag_1")
-    got = Pipeline(opts, tmp_path, Progress(io.StringIO()), {}).timing_frames()
+    got = timing_frames(Setting.of(opts, tmp_path, Progress(io.StringIO()))).frames_dir
     assert got is not None and sorted(p.name for p in got.glob("[0-9]*.npy")) == [
         "0000.npy", "0001.npy"]
     assert complete_cache(path, root, rubric.topic) is None  # the whole was not written
     # A grade that graded the recording wrote it whole: timing reads that cache.
     whole = load_recording("rgbd_bag_1", path, None, rubric.topic, root).frames_dir
-    p = Pipeline(opts, tmp_path, Progress(io.StringIO()), {})
-    assert p.timing_frames() == whole and len(p.timing_stamps) == 2
+    timing = timing_frames(Setting.of(opts, tmp_path, Progress(io.StringIO())))
+    assert timing.frames_dir == whole and len(timing.stamps) == 2

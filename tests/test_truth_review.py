@@ -12,7 +12,7 @@ import pytest
 from graderun import RECORDINGS, REFERENCE, bags, grader, results, small_rubric
 
 from grader.cli import main
-from grader.pipeline import load_recording
+from grader.grade.recordings import load_recording
 from grader.recordings import RecordingError
 from grader.recordings.scenes import build_scene, poses, render
 from grader.recordings.truth import Plane, Truth, load_truth, save_truth

@@ -228,7 +228,7 @@ def prewarm_frames(opts: BatchOptions, root: Path) -> list[str]:
     Returns:
         Problems met (a child then meets them too and says so in its result).
     """
-    from grader.pipeline import recording_paths
+    from grader.grade.recordings import recording_paths
     from grader.recordings.framecache import cached_frames
 
     notes = []

@@ -11,7 +11,7 @@ def render_report(results: dict[str, Any], context: dict[str, Any], out_dir: Pat
 
     Args:
         results: The results document (as written to ``results.json``).
-        context: ``grader.pipeline.Pipeline.report_context()``: evidence, truths, checks,
+        context: ``grader.grade.meta.report_context(outcome)``: evidence, truths, checks,
             scan report, student sources, timing data (or ``{"fault": traceback}``).
         out_dir: The output folder.
 

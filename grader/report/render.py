@@ -335,7 +335,7 @@ def context_view(results: dict[str, Any], context: dict[str, Any]) -> dict[str, 
 
     Args:
         results: The results document.
-        context: ``Pipeline.report_context()``.
+        context: ``grader.grade.meta.report_context(outcome)``.
 
     Returns:
         A JSON-able dict (SVG kept as strings) saved as ``report-data.json``.
