@@ -13,7 +13,7 @@ import numpy as np
 import yaml
 
 from grader.checkoff import CheckoffError
-from grader.checkoff.facts import ROLE_TITLES, Facts, Ref
+from grader.checkoff.facts import ROLE_TITLES, Facts, Function, Ref
 from grader.checkoff.hueband import contains, describe
 from grader.geometry import input_box
 from grader.ledger import frame_costs
@@ -152,24 +152,9 @@ def _put_ref(vals: dict[str, Any], refs: dict[str, Ref], key: str, ref: Ref) -> 
     vals[f"{key}_text"] = quote(ref.text)
 
 
-def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Ref],
-                                                           dict[str, list[dict[str, Any]]]]:
-    """Turn facts and run facts into template values, code places and per-item lists.
-
-    Args:
-        facts: Code facts (:func:`grader.checkoff.facts.extract_facts`).
-        run: Run facts (:func:`run_facts`), possibly empty.
-
-    Returns:
-        ``(values, refs, lists)``: scalar values, named code places, and for ``each`` templates a
-        list of ``{"values": ..., "refs": ...}`` per list name.
-    """
-    vals: dict[str, Any] = {}
-    refs: dict[str, Ref] = {}
-    lists: dict[str, list[dict[str, Any]]] = {}
-    by_file = {f.file for f in facts.functions}
-
-    # Plane and cylinder RANSAC: iterations, thresholds, success probability.
+def _ransac_values(facts: Facts, run: dict[str, Any], vals: dict[str, Any],
+                   refs: dict[str, Ref]) -> None:
+    """Plane and cylinder RANSAC: iterations, thresholds, success probability."""
     for role, key, ratio_key in (("plane", "plane", "plane_inlier_ratio"),
                                  ("cylinder", "cyl", "cyl_inlier_ratio")):
         info = facts.ransac.get(role)
@@ -189,6 +174,11 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
             if role == "plane" and re.search(r"dist|tol|band", thr["name"]) and "plane_thr_name" not in vals:
                 vals["plane_thr_name"], vals["plane_thr_value"] = thr["name"], thr["value"]
                 _put_ref(vals, refs, "plane_thr", thr["ref"])
+
+
+def _geometry_values(facts: Facts, run: dict[str, Any], vals: dict[str, Any],
+                     refs: dict[str, Ref]) -> None:
+    """The normals' threshold, the axis and centre lines, the centres' measured bias."""
     nt = facts.settings.get("normal_thresh") or next(
         (s for n, s in facts.settings.items() if "normal" in n and "thresh" in n), None)
     if nt is not None and isinstance(nt.value, (int, float)) and 0 < float(nt.value) < 1:
@@ -206,7 +196,10 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
             if isinstance(bias, (int, float)) and abs(bias) >= 0.01 else ""
         )
 
-    # Hue thresholds against a measured cylinder colour.
+
+def _hue_values(facts: Facts, run: dict[str, Any], vals: dict[str, Any],
+                refs: dict[str, Ref]) -> None:
+    """Hue thresholds against a measured cylinder colour; OpenCV's HSV and the k-d tree used."""
     if facts.hue_tests:
         _put_ref(vals, refs, "hue", facts.hue_tests[0]["ref"])
         cols = run.get("cylinder_colors") or []
@@ -231,7 +224,9 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
         if use is not None:
             _put_ref(vals, refs, "kdtree", use)
 
-    # Voxel grid and box.
+
+def _box_values(facts: Facts, vals: dict[str, Any], refs: dict[str, Ref]) -> None:
+    """The voxel grid (or its stub) and the box's bounds."""
     vox = facts.voxel
     if vox.get("how") == "stub" and vox.get("refs"):
         _put_ref(vals, refs, "voxel_stub", vox["refs"][0])
@@ -247,14 +242,11 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
         refs["box_max"] = box["max_ref"]
         vals["box_line"], vals["box_text"] = box["min_ref"].line, quote(box["min_ref"].text)
 
-    cb = facts.role("callback")
-    if cb is not None:
-        vals["callback_name"] = cb.name
-        vals["callback_span"] = f"{cb.line}–{cb.end}"
-        ref = Ref(cb.file, cb.line, cb.end, _def_line(facts, cb))
-        _put_ref(vals, refs, "callback", ref)
 
-    # Run facts: crash, banned library, lag, a failed frame.
+def _run_values(facts: Facts, run: dict[str, Any], cb: Function | None, vals: dict[str, Any],
+                refs: dict[str, Ref]) -> None:
+    """Run facts: crash, banned library, lag, a failed frame (``cb``: the callback, or None)."""
+    by_file = {f.file for f in facts.functions}
     crash = run.get("crash")
     if crash and crash.get("line") and crash.get("text") and crash.get("file") in by_file:
         vals["crash_message"] = quote(crash["message"])
@@ -281,12 +273,16 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
             vals["fail_where"], vals["fail_what"] = fl["where"], fl["what"]
             _put_ref(vals, refs, "fail_fn", Ref(fn.file, fn.line, fn.end, _def_line(facts, fn)))
 
-    # Lists: loops over points, stubs, uncalled functions, walk-throughs.
+
+def _function_lists(facts: Facts) -> dict[str, list[dict[str, Any]]]:
+    """Lists: loops over points, stubs, uncalled functions, walk-throughs."""
+    lists: dict[str, list[dict[str, Any]]] = {}
     lists["loops"] = [
         {"values": {"loop_line": lp["ref"].line, "loop_text": quote(lp["ref"].text),
                     "loop_over": lp["over"]}, "refs": {"loop": lp["ref"]}}
         for lp in facts.loops
     ]
+    vox = facts.voxel
     stubs, uncalled, walk = [], [], []
     for f in facts.functions:
         if f.role not in PIPELINE_ROLES:
@@ -307,7 +303,38 @@ def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict
                          "refs": {"walk": ref}})
     walk.sort(key=lambda w: -int(w["refs"]["walk"].end - w["refs"]["walk"].line))
     lists["stubs"], lists["uncalled"], lists["walk"] = stubs, uncalled, walk
-    return vals, refs, lists
+    return lists
+
+
+def fill_values(facts: Facts, run: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Ref],
+                                                           dict[str, list[dict[str, Any]]]]:
+    """Turn facts and run facts into template values, code places and per-item lists.
+
+    Each part of the code (RANSAC, geometry, hue, box, callback, what the run did) fills its
+    own values and places, in this order: a later part may move a place an earlier one set.
+
+    Args:
+        facts: Code facts (:func:`grader.checkoff.facts.extract_facts`).
+        run: Run facts (:func:`run_facts`), possibly empty.
+
+    Returns:
+        ``(values, refs, lists)``: scalar values, named code places, and for ``each`` templates a
+        list of ``{"values": ..., "refs": ...}`` per list name.
+    """
+    vals: dict[str, Any] = {}
+    refs: dict[str, Ref] = {}
+    _ransac_values(facts, run, vals, refs)
+    _geometry_values(facts, run, vals, refs)
+    _hue_values(facts, run, vals, refs)
+    _box_values(facts, vals, refs)
+    cb = facts.role("callback")
+    if cb is not None:
+        vals["callback_name"] = cb.name
+        vals["callback_span"] = f"{cb.line}–{cb.end}"
+        ref = Ref(cb.file, cb.line, cb.end, _def_line(facts, cb))
+        _put_ref(vals, refs, "callback", ref)
+    _run_values(facts, run, cb, vals, refs)
+    return vals, refs, _function_lists(facts)
 
 
 def _def_line(facts: Facts, f) -> str:

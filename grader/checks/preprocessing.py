@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,9 @@ from grader.checks.common import (
     points_from_return,
     row_keys,
 )
+from grader.checks.steps import Verdict, Words, scored
 from grader.checks.timing import (
+    Playback,
     check_rate,
     modelled_seconds,
     ros_time,
@@ -533,6 +536,7 @@ def _voxel_probe(ctx: CheckContext, sizes: list[float], tol: float, res: CheckRe
 # work slows differently from the NumPy reference, so the scaling leaves that much; a verdict
 # that a cost this much lower would raise is given the higher one ("on the edge").
 EDGE = 0.20
+LAG_NAME = "No significant lag at 0.5x playback"
 
 
 def lag_verdict(play: Callable[[float], Any], worked: bool, full: float, half: float,
@@ -623,6 +627,286 @@ def did_work(rec: RecordingRun) -> bool:
     )
 
 
+@dataclass
+class LagMeasurement:
+    """What the lag check measured on the timing frames, and the playback it runs them in."""
+
+    problem: str = ""  # why nothing was measured (the node never ran, or no timing frame)
+    rec: RecordingRun | None = None  # the node's timing frames
+    ref: RecordingRun | None = None  # the reference's, timed in turns with them (None: untimed)
+    rate: float = 0.5  # the playback's --rate
+    depth: int = 10  # the node's keep-last queue depth
+    seconds: float = 60.0  # seconds of playback simulated
+    nominal: float = 0.15  # the reference's budgeted seconds a frame
+    distro: str = "humble"
+    per_element: float = 0.0  # nominal seconds an element Humble's setters check is charged
+    durations: list[float] = field(default_factory=list)  # the node's measured seconds a frame
+    modelled: list[float] = field(default_factory=list)  # nominal seconds charged a frame
+    skipped: list[bool] = field(default_factory=list)
+    stamps: list[int] = field(default_factory=list)
+    stretch: float = 1.0  # the reference's measured over budgeted median (1: no reference)
+    ref_median: float | None = None
+    spread: float = 0.0  # how far this grade's runs disagree (the node's and the reference's)
+    costs: list[float] = field(default_factory=list)  # scaled, with the modelled time added
+    groups: list[str] = field(default_factory=list)  # how each frame ended (frame_groups)
+    typical: list[float] = field(default_factory=list)  # what the playback runs (typical_costs)
+    worked: bool = False  # did_work
+    ros_lines: list[str] = field(default_factory=list)  # ros_time's sentences
+    ros: dict[str, Any] = field(default_factory=dict)  # ros_time's medians
+
+    def play(self, factor: float) -> Playback:
+        """The keep-last playback with each frame at its typical cost times ``factor``."""
+        return simulate_playback(self.stamps, [c * factor for c in self.typical],
+                                 rate=self.rate, depth=self.depth, seconds=self.seconds,
+                                 skipped=self.skipped)
+
+    def reference_playback(self) -> Playback | None:
+        """The reference's frames replayed the same way, on the nominal machine."""
+        if self.ref is None:
+            return None
+        return simulate_playback(self.stamps, [f.cost / self.stretch for f in self.ref.frames],
+                                 rate=self.rate, depth=self.depth, seconds=self.seconds)
+
+
+def _queue_depth(subscriptions: list[dict[str, Any]], default: int) -> int:
+    """The depth of the node's first point-cloud subscription that says one."""
+    for sub in subscriptions:
+        if "PointCloud2" in str(sub.get("type", "")) and sub.get("depth"):
+            return int(sub["depth"])
+    return default
+
+
+def _calibration(ref: RecordingRun | None, nominal: float) -> tuple[float, float | None]:
+    """``(stretch, the reference's median)``: this machine's seconds over the nominal one's."""
+    if ref is None:
+        return 1.0, None
+    ref_median = float(np.median([f.cost for f in ref.frames]))
+    return (ref_median / nominal if ref_median > 0 else 1.0), ref_median
+
+
+def measure_lag(ctx: CheckContext) -> LagMeasurement:
+    """Measure the node's timing frames against the reference's (what :func:`check_lag` says).
+
+    Args:
+        ctx: The run, its timing frames and the reference's, the rubric's timing section.
+
+    Returns:
+        The measurement; only ``problem`` (and the timing settings) when nothing was measured.
+    """
+    timing = dict(ctx.timing_params or {})
+    m = LagMeasurement(rate=float(timing.get("rate", 0.5)),
+                       depth=int(timing.get("queue_depth", 10)),
+                       nominal=float(timing.get("reference_nominal_seconds", 0.15)),
+                       seconds=float(timing.get("simulate_seconds", 60.0)),
+                       distro=str(timing.get("ros", "humble")))
+    rec = ctx.run.recordings.get(ctx.timing_recording or "")
+    why = not_run_reason(ctx.run)
+    if rec is None or not rec.frames or why:
+        m.problem = why or "the node never processed a timing frame"
+        return m
+    m.rec = rec
+    m.ref = ctx.reference_timing if ctx.reference_timing and ctx.reference_timing.frames else None
+    m.depth = _queue_depth(ctx.run.subscriptions, m.depth)
+    m.durations = [f.cost for f in rec.frames]
+    m.per_element = check_rate(timing)
+    m.modelled = modelled_seconds(rec.frames, m.per_element)
+    m.skipped = [f.skipped for f in rec.frames]
+    m.stamps = list(ctx.timing_stamps[: len(m.durations)]) or [
+        int(i * 5e8) for i in range(len(m.durations))
+    ]
+    m.stretch, m.ref_median = _calibration(m.ref, m.nominal)
+    # How far the runs of this grade disagree (the student's and the reference's: a ratio
+    # spreads by both), said and kept; the verdict's band is EDGE, fixed, so that where the
+    # higher verdict starts does not itself move with the load.
+    m.spread = timing_spread(rec) + (timing_spread(m.ref) if m.ref is not None else 0.0)
+    m.costs = scaled_costs(m.durations, m.stretch, m.modelled)
+    m.groups = frame_groups(rec)
+    m.typical = typical_costs(m.costs, m.groups)
+    m.worked = did_work(rec)
+    checked = float(np.median([f.checked for f in rec.frames]))
+    m.ros_lines, m.ros = ros_time(m.durations, [f.ros_seconds for f in rec.frames], m.distro,
+                                  m.modelled, m.stretch, checked, m.per_element)
+    return m
+
+
+@dataclass
+class LagVerdict(Verdict):
+    """lag's verdict: the score, the thresholds and band it was given by, the playback."""
+
+    full: float  # the share answered, with a flat backlog, for the full point
+    half: float  # the share for half a point
+    band: float  # how much lower a cost the higher verdict is given for
+    sim: Playback | None = None  # the playback at the measured costs (None: not measured)
+    on_edge: bool = False  # whether the band raised the score
+
+
+def lag_check_verdict(m: LagMeasurement, params: dict[str, Any]) -> LagVerdict:
+    """Score the measurement with :func:`lag_verdict` on the rubric's thresholds.
+
+    Args:
+        m: What :func:`measure_lag` found.
+        params: ``full_fraction`` (default 0.9) and ``half_fraction`` (0.5).
+
+    Returns:
+        The verdict, out of 1; 0 when nothing was measured.
+    """
+    full = float(params.get("full_fraction", 0.9))
+    half = float(params.get("half_fraction", 0.5))
+    if m.problem:
+        return LagVerdict(0.0, 1.0, full, half, EDGE)
+    score, sim, on_edge = lag_verdict(m.play, m.worked, full, half, EDGE)
+    return LagVerdict(score, 1.0, full, half, EDGE, sim, on_edge)
+
+
+def _runs_words(runs: int) -> str:
+    return f"the median of {runs} runs" if runs > 1 else "one run"
+
+
+def _cost_words(m: LagMeasurement) -> list[str]:
+    """What was measured a frame, and how the reference's timing scaled it."""
+    assert m.rec is not None
+    med = float(np.median(m.durations))
+    lines = [
+        f"Measured: your callback's own work, its CPU time (all threads, at most its time on "
+        f"the clock) plus any wait of its own, not its waits for a CPU; {_runs_words(m.rec.runs)} "
+        f"of each of the {len(m.durations)} full-resolution timing frames: median "
+        f"{med * 1000:.0f} ms, max {max(m.durations) * 1000:.0f} ms.",
+        *m.ros_lines,
+    ]
+    total = float(np.median(m.costs))
+    plus = " with the modelled time added" if any(m.modelled) else ""
+    if m.ref_median is not None and m.ref is not None:
+        lines.append(
+            f"Scaled: the reference, timed the same way between your runs "
+            f"({_runs_words(m.ref.runs)}), took {m.ref_median * 1000:.0f} ms here against its "
+            f"budget of {m.nominal * 1000:.0f} ms, so your times count {1 / m.stretch:.2f}x: "
+            f"median{plus} {total * 1000:.0f} ms, {total / m.nominal:.1f} times the reference's.")
+    else:
+        lines.append("No reference timing here: the plain 0.5x budget is used"
+                     + (f"; median{plus} {total * 1000:.0f} ms." if plus else "."))
+    return lines
+
+
+def _playback_words(m: LagMeasurement, sim: Playback) -> list[str]:
+    """What the replay did, and what the skipped clouds cost."""
+    assert m.rec is not None
+    lines = [
+        f"At --rate {m.rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue "
+        f"of {m.depth}, replaying for {m.seconds:.0f} s with each cloud at your median cost (of "
+        f"the clouds that ended alike: a single slow frame does not move it), your node answers "
+        f"{sim.answered_fraction:.0%} of the clouds"
+        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat.")]
+    if any(m.skipped):
+        which = ", ".join(str(f.index) for f in m.rec.frames if f.skipped)
+        lines.append(
+            f"It skipped {sum(m.skipped)} of {len(m.skipped)} timing clouds (frames {which}): the "
+            "callback returned publishing nothing, and answered the same cloud fed again after "
+            "a pause. Playback counts a skipped cloud as not answered; this is the only check "
+            "it costs (planes, cylinders and labels are judged on the frames answered).")
+    return lines
+
+
+def _wait_words(m: LagMeasurement) -> tuple[list[str], list[dict[str, Any]]]:
+    """When the callback waits off the CPU by its own doing, the sentence and the TA's entry."""
+    assert m.rec is not None
+    wait = float(np.median([f.waited for f in m.rec.frames]))
+    if not wait > max(0.05, 0.25 * float(np.median(m.durations))):
+        return [], []
+    return ([f"Of that, a median {wait * 1000:.0f} ms a frame your callback "
+             "waited off the CPU by its own doing (sleep, I/O or a lock), not for a CPU: it is "
+             "charged, as under ROS it delays the next cloud just as work does."],
+            [{"item": "lag", "why": f"the callback waits a median {wait * 1000:.0f} ms a frame "
+              "off the CPU (sleep, I/O or a lock), charged as its own time"}])
+
+
+def _verdict_words(m: LagMeasurement, v: LagVerdict) -> list[str]:
+    """The thresholds, the edge band when it raised the score, and what else cost the point."""
+    assert m.rec is not None
+    lines = [f"Full point at ≥ {v.full:.0%} answered with a flat backlog, half at ≥ {v.half:.0%}."]
+    if v.on_edge:
+        lines.append(
+            f"On the edge: {1 - v.band:.0%} of the times measured would earn {v.score:g}, and "
+            f"the measurement spreads by {v.band:.0%} between grades (its runs in this one "
+            f"disagree by {m.spread:.0%}), so the higher verdict is given.")
+    if not m.worked:
+        lines.append(
+            "No point: on the timing frames your node published no stage cloud and no "
+            "cylinder marker, so there was no processing to time."
+        )
+    errors = [f for f in m.rec.frames if not f.ok]
+    if errors:
+        lines.append(
+            f"{len(errors)} timing frames ended in an error: {errors[0].error.short() if errors[0].error else ''}"
+        )
+    if len(m.rec.frames) < m.rec.frames_total:
+        lines.append(f"Only {len(m.rec.frames)} of {m.rec.frames_total} timing frames finished.")
+    return lines
+
+
+def lag_words(m: LagMeasurement, v: LagVerdict) -> Words:
+    """Write lag's output and, when the callback waits by its own doing, the TA's entry.
+
+    Args:
+        m: What :func:`measure_lag` found.
+        v: :func:`lag_check_verdict`'s score, thresholds and playback.
+
+    Returns:
+        The words.
+    """
+    if m.problem or v.sim is None:
+        return Words(f"Not measured: {m.problem}.")
+    waits, review = _wait_words(m)
+    lines = [*_cost_words(m), *_playback_words(m, v.sim), *waits, *_verdict_words(m, v)]
+    return Words("\n".join(lines), review)
+
+
+def lag_details(m: LagMeasurement, v: LagVerdict) -> dict[str, Any]:
+    """The report's evidence: every frame's times, the scaling and both playbacks.
+
+    Args:
+        m: What :func:`measure_lag` found.
+        v: The verdict (its playback and whether the band raised it).
+
+    Returns:
+        JSON-able details (empty when nothing was measured).
+    """
+    if m.rec is None or v.sim is None:
+        return {}
+    rec, ref = m.rec, m.ref
+    details: dict[str, Any] = {
+        "durations": m.durations,
+        "reference_durations": [f.cost for f in ref.frames] if ref is not None else None,
+        # Nominal seconds a frame charged for Humble's element checks (elements x the rate).
+        "modelled": m.modelled,
+        "checked": [f.checked for f in rec.frames],
+        "groups": m.groups,
+        "check_rate_ns": m.per_element * 1e9,
+        "stamps": m.stamps,
+        "rate": m.rate,
+        "period": v.sim.period,
+        "depth": m.depth,
+        "stretch": m.stretch,
+        "measure": "cpu",
+        "skipped_frames": [f.index for f in rec.frames if f.skipped],
+        "simulation": v.sim.to_dict(),
+        # Measured times, apart from what a regrade repeats exactly.
+        "seconds": {"wall": [f.seconds for f in rec.frames],
+                    "cpu": [f.cpu_seconds for f in rec.frames],
+                    "waited": [f.waited for f in rec.frames],
+                    "runs": rec.runs, "reference_runs": ref.runs if ref is not None else 0,
+                    "spread": round(m.spread, 4), "band": round(v.band, 4),
+                    # What the playback ran: each frame at the median scaled cost of its group.
+                    "typical": m.typical,
+                    "on_edge": v.on_edge},
+    }
+    ref_sim = m.reference_playback()
+    if ref_sim is not None:
+        details["reference_simulation"] = ref_sim.to_dict()
+    details["did_work"] = m.worked
+    details["ros"] = m.ros
+    return details
+
+
 @register("lag")
 def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     """No significant lag: simulated keep-last playback at the rubric's rate.
@@ -640,148 +924,14 @@ def check_lag(ctx: CheckContext, params: dict[str, Any]) -> CheckResult:
     the rubric's rate on the nominal machine, added after the scaling. A cloud the node skipped
     to keep up counts as processed but not answered. When the verdict is within the
     measurement's own spread of a threshold, the higher one is given.
+
+    Args:
+        ctx: The run, its timing frames and the reference's.
+        params: ``full_fraction``, ``half_fraction``.
+
+    Returns:
+        The result, out of 1.
     """
-    full = float(params.get("full_fraction", 0.9))
-    half = float(params.get("half_fraction", 0.5))
-    timing = dict(ctx.timing_params or {})
-    play_rate = float(timing.get("rate", 0.5))
-    depth_default = int(timing.get("queue_depth", 10))
-    nominal = float(timing.get("reference_nominal_seconds", 0.15))
-    sim_seconds = float(timing.get("simulate_seconds", 60.0))
-    res = CheckResult("lag", "preprocessing", "No significant lag at 0.5x playback", 0.0, 1.0, "")
-    rec = ctx.run.recordings.get(ctx.timing_recording or "")
-    why = not_run_reason(ctx.run)
-    if rec is None or not rec.frames or why:
-        res.output = "Not measured: " + (why or "the node never processed a timing frame") + "."
-        return res
-    depth = depth_default
-    for sub in ctx.run.subscriptions:
-        if "PointCloud2" in str(sub.get("type", "")) and sub.get("depth"):
-            depth = int(sub["depth"])
-            break
-    durations = [f.cost for f in rec.frames]
-    per_element = check_rate(timing)
-    modelled = modelled_seconds(rec.frames, per_element)
-    skipped = [f.skipped for f in rec.frames]
-    stamps = list(ctx.timing_stamps[: len(durations)]) or [
-        int(i * 5e8) for i in range(len(durations))
-    ]
-    ref = ctx.reference_timing if ctx.reference_timing and ctx.reference_timing.frames else None
-    stretch, ref_median = 1.0, None
-    if ref is not None:
-        ref_median = float(np.median([f.cost for f in ref.frames]))
-        stretch = ref_median / nominal if ref_median > 0 else 1.0
-    # How far the runs of this grade disagree (the student's and the reference's: a ratio
-    # spreads by both), said and kept; the verdict's band is EDGE, fixed, so that where the
-    # higher verdict starts does not itself move with the load.
-    spread = timing_spread(rec) + (timing_spread(ref) if ref is not None else 0.0)
-    band = EDGE
-
-    costs = scaled_costs(durations, stretch, modelled)
-    groups = frame_groups(rec)
-    typical = typical_costs(costs, groups)
-
-    def play(factor: float) -> Any:
-        return simulate_playback(stamps, [c * factor for c in typical], rate=play_rate,
-                                 depth=depth, seconds=sim_seconds, skipped=skipped)
-
-    worked = did_work(rec)
-    res.score, sim, on_edge = lag_verdict(play, worked, full, half, band)
-    res.details = {
-        "durations": durations,
-        "reference_durations": [f.cost for f in ref.frames] if ref is not None else None,
-        # Nominal seconds a frame charged for Humble's element checks (elements x the rate).
-        "modelled": modelled,
-        "checked": [f.checked for f in rec.frames],
-        "groups": groups,
-        "check_rate_ns": per_element * 1e9,
-        "stamps": stamps,
-        "rate": play_rate,
-        "period": sim.period,
-        "depth": depth,
-        "stretch": stretch,
-        "measure": "cpu",
-        "skipped_frames": [f.index for f in rec.frames if f.skipped],
-        "simulation": sim.to_dict(),
-        # Measured times, apart from what a regrade repeats exactly.
-        "seconds": {"wall": [f.seconds for f in rec.frames],
-                    "cpu": [f.cpu_seconds for f in rec.frames],
-                    "waited": [f.waited for f in rec.frames],
-                    "runs": rec.runs, "reference_runs": ref.runs if ref is not None else 0,
-                    "spread": round(spread, 4), "band": round(band, 4),
-                    # What the playback ran: each frame at the median scaled cost of its group.
-                    "typical": typical},
-    }
-    if ref is not None:
-        res.details["reference_simulation"] = simulate_playback(
-            stamps, [f.cost / stretch for f in ref.frames], rate=play_rate, depth=depth,
-            seconds=sim_seconds).to_dict()
-    res.details["did_work"] = worked
-    res.details["seconds"]["on_edge"] = on_edge
-    med = float(np.median(durations))
-    runs = f"the median of {rec.runs} runs" if rec.runs > 1 else "one run"
-    lines = [
-        f"Measured: your callback's own work, its CPU time (all threads, at most its time on "
-        f"the clock) plus any wait of its own, not its waits for a CPU; {runs} of each of the "
-        f"{len(durations)} full-resolution timing frames: median {med * 1000:.0f} ms, max "
-        f"{max(durations) * 1000:.0f} ms.",
-    ]
-    checked = float(np.median([f.checked for f in rec.frames]))
-    ros_lines, res.details["ros"] = ros_time(
-        durations, [f.ros_seconds for f in rec.frames], str(timing.get("ros", "humble")),
-        modelled, stretch, checked, per_element)
-    lines += ros_lines
-    total = float(np.median(costs))
-    plus = " with the modelled time added" if any(modelled) else ""
-    if ref_median is not None:
-        ref_runs = f"the median of {ref.runs} runs" if ref.runs > 1 else "one run"
-        lines.append(
-            f"Scaled: the reference, timed the same way between your runs ({ref_runs}), took "
-            f"{ref_median * 1000:.0f} ms here against its budget of {nominal * 1000:.0f} ms, so "
-            f"your times count {1 / stretch:.2f}x: median{plus} {total * 1000:.0f} ms, "
-            f"{total / nominal:.1f} times the reference's.")
-    else:
-        lines.append("No reference timing here: the plain 0.5x budget is used"
-                     + (f"; median{plus} {total * 1000:.0f} ms." if plus else "."))
-    lines.append(
-        f"At --rate {play_rate:g} a cloud arrives every {sim.period:.2f} s; with a keep-last queue of "
-        f"{depth}, replaying for {sim_seconds:.0f} s with each cloud at your median cost (of "
-        f"the clouds that ended alike: a single slow frame does not move it), your node answers "
-        f"{sim.answered_fraction:.0%} of the clouds"
-        + (" and its backlog grows." if sim.backlog_grows else " and its backlog stays flat."))
-    if any(skipped):
-        which = ", ".join(str(f.index) for f in rec.frames if f.skipped)
-        lines.append(
-            f"It skipped {sum(skipped)} of {len(skipped)} timing clouds (frames {which}): the "
-            "callback returned publishing nothing, and answered the same cloud fed again after "
-            "a pause. Playback counts a skipped cloud as not answered; this is the only check "
-            "it costs (planes, cylinders and labels are judged on the frames answered).")
-    waits = [f.waited for f in rec.frames]
-    if float(np.median(waits)) > max(0.05, 0.25 * med):
-        lines.append(
-            f"Of that, a median {float(np.median(waits)) * 1000:.0f} ms a frame your callback "
-            "waited off the CPU by its own doing (sleep, I/O or a lock), not for a CPU: it is "
-            "charged, as under ROS it delays the next cloud just as work does.")
-        res.review.append({"item": "lag", "why": "the callback waits a median "
-                           f"{float(np.median(waits)) * 1000:.0f} ms a frame off the CPU (sleep, "
-                           "I/O or a lock), charged as its own time"})
-    lines.append(f"Full point at ≥ {full:.0%} answered with a flat backlog, half at ≥ {half:.0%}.")
-    if on_edge:
-        lines.append(
-            f"On the edge: {1 - band:.0%} of the times measured would earn {res.score:g}, and "
-            f"the measurement spreads by {band:.0%} between grades (its runs in this one "
-            f"disagree by {spread:.0%}), so the higher verdict is given.")
-    if not worked:
-        lines.append(
-            "No point: on the timing frames your node published no stage cloud and no "
-            "cylinder marker, so there was no processing to time."
-        )
-    errors = [f for f in rec.frames if not f.ok]
-    if errors:
-        lines.append(
-            f"{len(errors)} timing frames ended in an error: {errors[0].error.short() if errors[0].error else ''}"
-        )
-    if len(rec.frames) < rec.frames_total:
-        lines.append(f"Only {len(rec.frames)} of {rec.frames_total} timing frames finished.")
-    res.output = "\n".join(lines)
-    return res
+    m = measure_lag(ctx)
+    v = lag_check_verdict(m, params)
+    return scored("lag", "preprocessing", LAG_NAME, v, lag_words(m, v), lag_details(m, v))

@@ -105,25 +105,8 @@ def _column(
     return np.ndarray(shape, dtype=dt, buffer=buf, offset=offset, strides=strides)
 
 
-def decode_cloud(msg: CloudMessage) -> Cloud:
-    """Decode xyz and colour by the fields the message declares.
-
-    Any layout is read through strided views of ``data`` (no per-point Python): x, y, z as
-    float32 or float64 at any offsets; colour from a packed ``rgb``/``rgba`` field (float32 or
-    uint32 holding B, G, R at offset +0, +1, +2) or from ``r``, ``g``, ``b`` uint8 fields; other
-    single-valued numeric fields go to ``Cloud.extra``. Organized order and NaNs are kept.
-
-    Args:
-        msg: The message.
-
-    Returns:
-        The cloud (``xyz`` float32 (N, 3), ``rgb`` uint8 (N, 3) or None, N = height * width).
-
-    Raises:
-        RecordingError: Big-endian, missing x/y/z, fields past ``point_step``, or a data
-            length that disagrees with ``row_step * height``; the message names the frame.
-    """
-    where = _where(msg)
+def _checked_data(msg: CloudMessage, where: str) -> np.ndarray:
+    """The message's bytes as one contiguous uint8 array, once its layout adds up."""
     if msg.is_bigendian:
         raise RecordingError(f"{where}: big-endian clouds are not supported")
     h, w, step, row = msg.height, msg.width, msg.point_step, msg.row_step
@@ -145,6 +128,12 @@ def decode_cloud(msg: CloudMessage) -> Cloud:
         raise RecordingError(
             f"{where}: data holds {data.nbytes} bytes, not row_step {row} x height {h}"
         )
+    return data
+
+
+def _fields_by_name(msg: CloudMessage, where: str) -> dict[str, Field]:
+    """The declared fields by name (the first of a repeated name), each checked to fit."""
+    step = msg.point_step
     by_name: dict[str, Field] = {}
     for f in msg.fields:
         dtype = _DTYPES.get(f.datatype)
@@ -156,6 +145,11 @@ def decode_cloud(msg: CloudMessage) -> Cloud:
                 f"does not fit in point_step {step}"
             )
         by_name.setdefault(f.name, f)
+    return by_name
+
+
+def _xyz_fields(by_name: dict[str, Field], where: str) -> tuple[Field, Field, Field]:
+    """The x, y and z fields, each float32 or float64."""
     missing = [c for c in "xyz" if c not in by_name]
     if missing:
         have = ", ".join(by_name) or "none"
@@ -166,6 +160,14 @@ def decode_cloud(msg: CloudMessage) -> Cloud:
             raise RecordingError(
                 f"{where}: field {f.name!r} is {_DTYPES[f.datatype]}, not float32 or float64"
             )
+    return fx, fy, fz
+
+
+def _read_xyz(data: np.ndarray, msg: CloudMessage, xyz_fields: tuple[Field, Field, Field]
+              ) -> np.ndarray:
+    """The points as float32 (N, 3), in the message's order."""
+    fx, fy, fz = xyz_fields
+    h, w = msg.height, msg.width
     n = h * w
     if (
         fx.datatype == fy.datatype == fz.datatype == FLOAT32
@@ -176,24 +178,59 @@ def decode_cloud(msg: CloudMessage) -> Cloud:
         # one 12-byte item per point because numpy is slow on an inner axis of length 3.
         xyz = np.empty((n, 3), dtype=np.float32)
         np.copyto(xyz.view("V12").reshape(h, w), _column(data, msg, fx.offset, "V12"))
-    else:
-        xyz = np.empty((h, w, 3), dtype=np.float32)
-        for k, f in enumerate((fx, fy, fz)):
-            xyz[:, :, k] = _column(data, msg, f.offset, _DTYPES[f.datatype])
-        xyz = xyz.reshape(n, 3)
-    rgb = None
-    packed = by_name.get("rgb") or by_name.get("rgba")
+        return xyz
+    xyz = np.empty((h, w, 3), dtype=np.float32)
+    for k, f in enumerate((fx, fy, fz)):
+        xyz[:, :, k] = _column(data, msg, f.offset, _DTYPES[f.datatype])
+    return xyz.reshape(n, 3)
+
+
+def _read_rgb(data: np.ndarray, msg: CloudMessage, by_name: dict[str, Field],
+              packed: Field | None) -> np.ndarray | None:
+    """The colours as uint8 (N, 3): from the packed field, else r, g, b uint8 fields, else None."""
+    h, w = msg.height, msg.width
+    n = h * w
     if packed is not None and packed.datatype in (5, 6, 7):
         # Gather the 4 packed bytes per point first (one strided pass), then split them.
         bgra = np.ascontiguousarray(_column(data, msg, packed.offset, "V4"))
         bgra = bgra.view(np.uint8).reshape(n, 4)
         rgb = np.empty((n, 3), dtype=np.uint8)
         rgb[:, 0], rgb[:, 1], rgb[:, 2] = bgra[:, 2], bgra[:, 1], bgra[:, 0]
-    elif all(c in by_name and by_name[c].datatype == 2 for c in "rgb"):
+        return rgb
+    if all(c in by_name and by_name[c].datatype == 2 for c in "rgb"):
         rgb = np.empty((h, w, 3), dtype=np.uint8)
         for k, c in enumerate("rgb"):
             rgb[:, :, k] = _column(data, msg, by_name[c].offset, "u1")
-        rgb = rgb.reshape(n, 3)
+        return rgb.reshape(n, 3)
+    return None
+
+
+def decode_cloud(msg: CloudMessage) -> Cloud:
+    """Decode xyz and colour by the fields the message declares.
+
+    Any layout is read through strided views of ``data`` (no per-point Python): x, y, z as
+    float32 or float64 at any offsets; colour from a packed ``rgb``/``rgba`` field (float32 or
+    uint32 holding B, G, R at offset +0, +1, +2) or from ``r``, ``g``, ``b`` uint8 fields; other
+    single-valued numeric fields go to ``Cloud.extra``. Organized order and NaNs are kept.
+
+    Args:
+        msg: The message.
+
+    Returns:
+        The cloud (``xyz`` float32 (N, 3), ``rgb`` uint8 (N, 3) or None, N = height * width).
+
+    Raises:
+        RecordingError: Big-endian, missing x/y/z, fields past ``point_step``, or a data
+            length that disagrees with ``row_step * height``; the message names the frame.
+    """
+    where = _where(msg)
+    data = _checked_data(msg, where)
+    h, w = msg.height, msg.width
+    by_name = _fields_by_name(msg, where)
+    n = h * w
+    xyz = _read_xyz(data, msg, _xyz_fields(by_name, where))
+    packed = by_name.get("rgb") or by_name.get("rgba")
+    rgb = _read_rgb(data, msg, by_name, packed)
     used = {"x", "y", "z", "rgb", "rgba"} | ({"r", "g", "b"} if packed is None else set())
     extra = {
         name: _column(data, msg, f.offset, _DTYPES[f.datatype]).reshape(n).copy()
