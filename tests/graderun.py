@@ -21,7 +21,8 @@ PYENV_310 = "/root/.pyenv/versions/3.10.13/bin/python3"
 
 # Fields that hold measured times: everything else in results.json must repeat exactly.
 TIMING_KEYS = {"execution_time", "seconds", "durations", "reference_durations", "simulation",
-               "reference_simulation", "wall_seconds", "stretch", "grader_traceback"}
+               "reference_simulation", "wall_seconds", "stretch", "grader_traceback",
+               "budget"}  # budget: the seconds each job was given, measured as the run went
 
 
 def small_rubric(tmp: Path, *, timing_frames: int = 2, **limits) -> Path:

@@ -34,7 +34,8 @@ PARALLEL = 2
 MB = 1024 * 1024
 # Keys whose values are measured times: stripped before two results are compared.
 TIMING_KEYS = {"execution_time", "seconds", "wall_seconds", "cpu_seconds", "durations", "lag",
-               "stdout_tail", "median_seconds", "period", "elapsed", "timing"}
+               "stdout_tail", "median_seconds", "period", "elapsed", "timing",
+               "budget"}  # budget: the seconds each job was given, measured as the run went
 
 
 @dataclass
