@@ -15,9 +15,11 @@ import types
 from collections.abc import Callable
 from typing import Any
 
+from grader.sandbox import hooks
+from grader.sandbox.hooks import FLOOD, fd_path
+
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
 _MAX_GUARD_EVENTS = 200
-_FLOOD = 16 << 20  # bytes written to stdout or stderr before the flood is named
 
 _BLOCK_ALWAYS = {
     "subprocess.Popen": "subprocess",
@@ -106,6 +108,7 @@ class Guards:
         self._temp_own: set[str] = set()
         self.view = None if view is None else [os.path.realpath(v) for v in view]
         self._view_seen = 0
+        self._flooded = False
 
     # -- who is calling -------------------------------------------------------------------
     def is_student_file(self, filename: str) -> bool:
@@ -139,7 +142,8 @@ class Guards:
         """Context manager: the worker's own file work (reading frames, writing arrays)."""
         return _HarnessMode(self)
 
-    def _privileged(self) -> bool:
+    def privileged(self) -> bool:
+        """Whether the worker itself (harness mode, main thread) is calling."""
         return self._harness > 0 and threading.get_ident() == self.main_thread
 
     # -- recording ------------------------------------------------------------------------
@@ -157,7 +161,7 @@ class Guards:
     # -- the audit hook -------------------------------------------------------------------
     def audit(self, event: str, args: tuple[Any, ...]) -> None:
         """The audit hook: raise PermissionError for what is not allowed, and record it."""
-        if self._inside or self._privileged():
+        if self._inside or self.privileged():
             return
         what = _BLOCK_ALWAYS.get(event)
         reason = None
@@ -248,7 +252,7 @@ class Guards:
         if path is None:
             return False
         if isinstance(path, int):  # os.listdir(fd) / os.scandir(fd)
-            path = self._fd_path(path)
+            path = fd_path(path)
             if path is None:
                 return False
         real = self._real(path)
@@ -281,7 +285,7 @@ class Guards:
     def guarded_import(self, name: str, globals: Any = None, locals: Any = None,
                        fromlist: Any = (), level: int = 0) -> Any:
         """``builtins.__import__`` replacement: student import statements of banned modules."""
-        if level == 0 and self.banned and not self._privileged():
+        if level == 0 and self.banned and not self.privileged():
             caller = sys._getframe(1)
             if self.is_student_file(caller.f_code.co_filename):
                 names = [name]
@@ -289,12 +293,12 @@ class Guards:
                     names += [f"{name}.{f}" for f in fromlist if isinstance(f, str) and f != "*"]
                 for n in names:
                     if self.banned_name(n):
-                        stand_in = self._refuse(n)
+                        stand_in = self.refuse(n)
                         # ``import a.b`` binds ``a``; ``from a.b import c`` reads c off a.b.
                         return stand_in if fromlist else BannedModule(name.split(".")[0])
         return self._orig_import(name, globals, locals, fromlist, level)
 
-    def _refuse(self, name: str) -> Any:
+    def refuse(self, name: str) -> Any:
         """Record a banned import; raise, or in stand-in mode return a poisoned module."""
         self.record("import-banned", f"import of {name} (banned in this assignment)", True,
                     depth=3)
@@ -306,147 +310,19 @@ class Guards:
         raise err
 
     def install(self) -> None:
-        """Install the audit hook, the import guards and the signal guard (once)."""
+        """Install the audit hook, the import guards and the hooks on what raises no audit
+        event (:mod:`grader.sandbox.hooks`), once."""
         sys.addaudithook(self.audit)
         builtins.__import__ = self.guarded_import
         sys.meta_path.insert(0, _BannedFinder(self))
-        import importlib
+        hooks.install(self)
 
-        orig_import_module = importlib.import_module
-
-        def import_module(name: str, package: str | None = None) -> Any:
-            if not name.startswith(".") and self.banned_name(name) and not self._privileged():
-                if self.is_student_file(sys._getframe(1).f_code.co_filename):
-                    return self._refuse(name)
-            return orig_import_module(name, package)
-
-        importlib.import_module = import_module
-        # ctypes.pythonapi is dlopen(NULL): every libc symbol (system, fork, open) without an
-        # audit event. New handles need ctypes.dlopen, which the hook refuses.
-        ctypes = sys.modules.get("ctypes")
-        if ctypes is not None and hasattr(ctypes, "pythonapi"):
-            del ctypes.pythonapi
-        self._guard_dir_fd()
-        self._guard_fork_exec()
-        self._guard_output()
-        self._guard_signals()
-        self._guard_exit()
-
-    def _guard_output(self) -> None:
-        # Only the last 64 kB of output are kept; say once, with the line, who flooded it.
-        guards = self
-
-        class _Counted:
-            def __init__(self, stream: Any, name: str) -> None:
-                self._stream, self._name, self._bytes = stream, name, 0
-
-            def write(self, text: Any) -> Any:
-                n = self._stream.write(text)
-                self._bytes += len(text) if isinstance(text, (str, bytes)) else 0
-                if self._bytes > _FLOOD and not guards._flooded:
-                    guards._flooded = True
-                    guards.record("output", f"the node wrote more than {_FLOOD >> 20} MB to "
-                                  f"{self._name}; only the last 64 kB are kept", False)
-                return n
-
-            def __getattr__(self, name: str) -> Any:
-                return getattr(self._stream, name)
-
-        self._flooded = False
-        sys.stdout = _Counted(sys.stdout, "stdout")
-        sys.stderr = _Counted(sys.stderr, "stderr")
-
-    def _guard_fork_exec(self) -> None:
-        # subprocess.Popen raises an audit event; the C function under it does not.
-        import _posixsubprocess
-        import subprocess
-
-        orig = _posixsubprocess.fork_exec
-        guards = self
-
-        def fork_exec(*args: Any, **kwargs: Any) -> int:
-            if not guards._privileged():
-                guards.record("subprocess", "_posixsubprocess.fork_exec refused", True)
-                raise PermissionError("blocked by the grader: _posixsubprocess.fork_exec")
-            return orig(*args, **kwargs)
-
-        _posixsubprocess.fork_exec = fork_exec
-        subprocess._fork_exec = fork_exec
-
-    def _guard_dir_fd(self) -> None:
-        # The "open" audit event leaves out dir_fd, so a relative name would be judged against
-        # the cwd; resolve it against the directory the descriptor names instead.
-        import posix
-
-        orig_open = posix.open
-        guards = self
-
-        def open_(path: Any, flags: int, mode: int = 0o777, *, dir_fd: int | None = None) -> int:
-            if dir_fd is not None and not guards._privileged():
-                try:
-                    rel = os.fsdecode(os.fspath(path))
-                except TypeError:
-                    rel = ""
-                if rel and not rel.startswith("/"):
-                    base = guards._fd_path(dir_fd)
-                    if base is None:
-                        guards.record("read-forbidden", f"os.open({rel!r}, dir_fd=...) refused")
-                        raise PermissionError("blocked by the grader: unresolvable dir_fd")
-                    guards.audit("open", (os.path.join(base, rel), None, flags))
-            return orig_open(path, flags, mode, dir_fd=dir_fd)
-
-        os.open = posix.open = open_
-
-    def _fd_path(self, fd: int) -> str | None:
-        try:
-            target = os.readlink(f"/proc/self/fd/{int(fd)}")
-        except (OSError, ValueError):
-            return None
-        return target if target.startswith("/") else None
-
-    def _guard_signals(self) -> None:
-        import signal
-
-        owned = {signal.SIGALRM, signal.SIGUSR1}
-        orig_signal, orig_alarm, orig_setitimer = signal.signal, signal.alarm, signal.setitimer
-        guards = self
-
-        def sig(signum: Any, handler: Any) -> Any:
-            if signum in owned and not guards._privileged():
-                guards.record("signal", f"signal.signal({signum}) refused: the grader's timer", True)
-                raise PermissionError("the grader owns this signal")
-            return orig_signal(signum, handler)
-
-        def alarm(seconds: int) -> int:
-            if not guards._privileged():
-                guards.record("signal", "signal.alarm refused: the grader's timer", True)
-                raise PermissionError("the grader owns SIGALRM")
-            return orig_alarm(seconds)
-
-        def setitimer(which: int, seconds: float, interval: float = 0.0) -> Any:
-            if which == signal.ITIMER_REAL and not guards._privileged():
-                guards.record("signal", "signal.setitimer refused: the grader's timer", True)
-                raise PermissionError("the grader owns ITIMER_REAL")
-            return orig_setitimer(which, seconds, interval)
-
-        signal.signal, signal.alarm, signal.setitimer = sig, alarm, setitimer
-
-    def _guard_exit(self) -> None:
-        # os._exit ends the process at once; leave a note of where, for the error report.
-        orig_exit = os._exit
-        guards = self
-
-        def _exit(code: int) -> None:
-            if not guards._privileged():
-                file, line = guards.student_location(2)
-                try:
-                    guards.emit({"ev": "exit_call", "code": int(code) if isinstance(code, int)
-                                 else None, "file": file, "line": line})
-                except BaseException:  # noqa: BLE001 - exiting anyway
-                    pass
-            orig_exit(code)
-
-        os._exit = _exit
+    def flooded(self, stream: str) -> None:
+        """Say once, with the line, who flooded stdout or stderr (only 64 kB are kept)."""
+        if not self._flooded:
+            self._flooded = True
+            self.record("output", f"the node wrote more than {FLOOD >> 20} MB to "
+                        f"{stream}; only the last 64 kB are kept", False, depth=3)
 
 
 class _HarnessMode:
@@ -468,7 +344,7 @@ class _BannedFinder:
 
     def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> None:
         g = self.g
-        if not g.banned or g._privileged() or not g.banned_name(fullname):
+        if not g.banned or g.privileged() or not g.banned_name(fullname):
             return None
         # The importer is the innermost frame outside importlib; a library importing its own
         # submodules is allowed, unless it is a lazy-loading __getattr__ the student triggered.
@@ -483,7 +359,7 @@ class _BannedFinder:
         if not student and f.f_code.co_name == "__getattr__" and f.f_back is not None:
             student = g.is_student_file(f.f_back.f_code.co_filename)
         if student and not g.poison:
-            g._refuse(fullname)
+            g.refuse(fullname)
         return None
 
 

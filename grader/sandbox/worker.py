@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import sys
+import tempfile
 import traceback
 from pathlib import Path
 from typing import Any
@@ -101,36 +102,7 @@ def _watch_runner() -> None:
 
 def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int,
          events: _Events, runner_pid: int) -> None:
-    # Our own imports first: everything the worker needs is loaded before the guards go up.
-    import ctypes  # noqa: F401 - loaded now so the student's import needs no dlopen
-    import random  # noqa: F401
-    import tempfile
-
-    import numpy as np
-
-    from grader.sandbox import driver as drv
-    from grader.sandbox import encode, guards, limits, rootfs
-
-    # The worker was started in the job folder; that folder must not be importable.
-    sys.path[:] = [p for p in sys.path if p not in ("", str(jobdir), os.getcwd())]
-    sys.dont_write_bytecode = True
-    workspace = Path(job["workspace"]).resolve()
-    roots = [str(Path(r).resolve()) for r in job.get("import_roots", [])] or [str(workspace)]
-    # Only the ROS engine now: the submission's folders join sys.path after the guards are up
-    # (a shipped rclpy/ or array.py imported here would run before them, as root).
-    real_ros = job.get("engine", "standin") == "rclpy"
-    if real_ros:
-        from grader.sandbox.engines import rclpy_real
-
-        rclpy_real.preload(STANDIN)
-    else:
-        sys.path[:0] = [str(STANDIN)]
-        import rclpy  # noqa: F401 - the stand-in, loaded before the guards
-        import rclpy._harness  # noqa: F401
-        import rclpy.node  # noqa: F401
-        import sensor_msgs.msg  # noqa: F401
-        import std_msgs.msg  # noqa: F401
-
+    workspace, roots, real_ros = _preload(job, jobdir)
     out = jobdir / "out"
     scratch = Path(job["scratch"])
     try:
@@ -145,8 +117,6 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
     os.chdir(workspace)
     tempfile.tempdir = str(scratch)
     os.environ["TMPDIR"] = str(scratch)
-
-    notes: list[tuple[str, str]] = []
     # The grader's temporary folder holds other runs' folders too (a batch grades N at once).
     temp_root = jobdir.parent
     own = {jobdir.name}
@@ -157,56 +127,14 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
                   and p.name not in own]
     except OSError:
         others = []
-    view: list[str] | None = None
-    # Before any uid change: a process that dropped to nobody can no longer write its own /proc.
-    why = limits.prefer_oom_kill()
-    if why:
-        notes.append(("limits", f"OOM score not raised: {why}"))
-    if job.get("drop_privileges", True) and os.geteuid() == 0:
-        why = limits.enter_network_namespace()
-        notes.append(("network", "network namespace: private (no interfaces up)" if why is None
-                      else f"network namespace not entered: {why}"))
-        readable = [Path(t["frames_dir"]) for t in job.get("frame_tasks", [])]
-        readable += [Path(r) for r in roots] + [STANDIN, jobdir / "probes"]
-        readable += [Path(p) for p in job.get("read_only_binds", [])]  # an engine's own paths
-        needed = [*readable, workspace, jobdir, Path(sys.executable), Path(sys.prefix),
-                  Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
-        # The allowlist root (or, failing that, the blocklist; others: the working copies of
-        # other submissions graded at the same time).
-        view_notes, view = rootfs.enter_view(job, jobdir, workspace, [scratch, out], readable,
-                                             needed, others)
-        notes += view_notes
-        # After the mounts, before nobody: init needs root to mount its /proc. The process
-        # that stays outside must die with the runner too (init and the rest die with it).
-        limits.die_with_parent(runner_pid)
-        why = limits.enter_pid_namespace(limits.PRIVATE_MOUNTS)
-        if why is None:
-            runner_pid = os.getppid()  # now the namespace's init
-            notes.append(("processes", "PID namespace: own; nothing the node starts outlives "
-                          "it" + ("" if limits.PROC_REMOUNTED else "; /proc not remounted")))
-        else:
-            notes.append(("processes", f"PID namespace not entered: {why}"))
-        why = limits.drop_to_nobody(readable, [workspace, scratch, out])
-        notes.append(("privileges", "privileges dropped to nobody" if why is None
-                      else f"privileges not dropped: {why}"))
-    elif os.geteuid() == 0:
-        notes.append(("privileges", "privileges not dropped: drop_privileges is off"))
-    if view is None and not any(what == "view" for what, _ in notes):
-        notes.append(("view", rootfs.blocklist_note()))
-    why = limits.die_with_parent(runner_pid)
-    if why:
-        notes.append(("processes", f"the worker does not die with the grader: {why}"))
-    _watch_runner()
-    notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
-    if real_ros:
-        # Inside the namespaces, as nobody, before the guards: DDS opens its sockets here.
-        rclpy_real.start()
-        notes.append(("engine", "real rclpy (ROS 2 Jazzy) with "
-                      f"ROS_PYTHON_CHECK_FIELDS={os.environ.get('ROS_PYTHON_CHECK_FIELDS', '')!r}"
-                      f", domain {os.environ.get('ROS_DOMAIN_ID', '0')}"))
+    notes, view = _isolate(job, jobdir, workspace, roots, [scratch, out], others, runner_pid,
+                           real_ros)
+    from grader.sandbox import driver as drv
+    from grader.sandbox import encode, guards
 
-    g = guards.Guards(str(workspace), [*roots, str(workspace)], str(scratch), job.get("forbidden_paths", []),
-                      job.get("banned_modules", []), events.emit, view=view)
+    g = guards.Guards(str(workspace), [*roots, str(workspace)], str(scratch),
+                      job.get("forbidden_paths", []), job.get("banned_modules", []),
+                      events.emit, view=view)
     g.fence_temp(str(temp_root), own)
     clock = guards.SimClock()
     seeder = guards.Seeder()
@@ -234,6 +162,114 @@ def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int
         return
     d.construct()
     d.run_rest()
+
+
+def _preload(job: dict[str, Any], jobdir: Path) -> tuple[Path, list[str], bool]:
+    """Load everything the worker needs before the guards go up; (workspace, import roots,
+    whether the engine is real rclpy)."""
+    import ctypes  # noqa: F401 - loaded now so the student's import needs no dlopen
+    import random  # noqa: F401
+
+    import numpy  # noqa: F401
+
+    from grader.sandbox import driver, encode, guards, limits, rootfs  # noqa: F401
+
+    # The worker was started in the job folder; that folder must not be importable.
+    sys.path[:] = [p for p in sys.path if p not in ("", str(jobdir), os.getcwd())]
+    sys.dont_write_bytecode = True
+    workspace = Path(job["workspace"]).resolve()
+    roots = [str(Path(r).resolve()) for r in job.get("import_roots", [])] or [str(workspace)]
+    # Only the ROS engine now: the submission's folders join sys.path after the guards are up
+    # (a shipped rclpy/ or array.py imported here would run before them, as root).
+    real_ros = job.get("engine", "standin") == "rclpy"
+    if real_ros:
+        from grader.sandbox.engines import rclpy_real
+
+        rclpy_real.preload(STANDIN)
+    else:
+        sys.path[:0] = [str(STANDIN)]
+        import rclpy  # noqa: F401 - the stand-in, loaded before the guards
+        import rclpy._harness  # noqa: F401
+        import rclpy.node  # noqa: F401
+        import sensor_msgs.msg  # noqa: F401
+        import std_msgs.msg  # noqa: F401
+    return workspace, roots, real_ros
+
+
+def _isolate(job: dict[str, Any], jobdir: Path, workspace: Path, roots: list[str],
+             writable: list[Path], others: list[Path], runner_pid: int,
+             real_ros: bool) -> tuple[list[tuple[str, str]], list[str] | None]:
+    """Put the worker in its namespaces, view, uid and rlimits; the notes on each, for the
+    TA (``guard`` events), and the paths it can see (None without the allowlist root)."""
+    from grader.sandbox import limits, rootfs
+
+    notes: list[tuple[str, str]] = []
+    view: list[str] | None = None
+    # Before any uid change: a process that dropped to nobody can no longer write its own /proc.
+    why = limits.prefer_oom_kill()
+    if why:
+        notes.append(("limits", f"OOM score not raised: {why}"))
+    if job.get("drop_privileges", True) and os.geteuid() == 0:
+        root_notes, view, runner_pid = _isolate_as_root(job, jobdir, workspace, roots, writable,
+                                                        others, runner_pid)
+        notes += root_notes
+    elif os.geteuid() == 0:
+        notes.append(("privileges", "privileges not dropped: drop_privileges is off"))
+    if view is None and not any(what == "view" for what, _ in notes):
+        notes.append(("view", rootfs.blocklist_note()))
+    why = limits.die_with_parent(runner_pid)
+    if why:
+        notes.append(("processes", f"the worker does not die with the grader: {why}"))
+    _watch_runner()
+    notes += [("limits", n) for n in limits.apply_rlimits(job["limits"])]
+    if real_ros:
+        from grader.sandbox.engines import rclpy_real
+
+        # Inside the namespaces, as nobody, before the guards: DDS opens its sockets here.
+        rclpy_real.start()
+        notes.append(("engine", "real rclpy (ROS 2 Jazzy) with "
+                      f"ROS_PYTHON_CHECK_FIELDS={os.environ.get('ROS_PYTHON_CHECK_FIELDS', '')!r}"
+                      f", domain {os.environ.get('ROS_DOMAIN_ID', '0')}"))
+    return notes, view
+
+
+def _isolate_as_root(job: dict[str, Any], jobdir: Path, workspace: Path, roots: list[str],
+                     writable: list[Path], others: list[Path], runner_pid: int
+                     ) -> tuple[list[tuple[str, str]], list[str] | None, int]:
+    """The namespaces, the view and the drop to nobody, which need root; (notes, view, the
+    pid the worker dies with)."""
+    import numpy as np
+
+    from grader.sandbox import limits, rootfs
+
+    notes: list[tuple[str, str]] = []
+    why = limits.enter_network_namespace()
+    notes.append(("network", "network namespace: private (no interfaces up)" if why is None
+                  else f"network namespace not entered: {why}"))
+    readable = [Path(t["frames_dir"]) for t in job.get("frame_tasks", [])]
+    readable += [Path(r) for r in roots] + [STANDIN, jobdir / "probes"]
+    readable += [Path(p) for p in job.get("read_only_binds", [])]  # an engine's own paths
+    needed = [*readable, workspace, jobdir, Path(sys.executable), Path(sys.prefix),
+              Path(os.__file__).parent, Path(np.__file__).parent, STANDIN.parent.parent]
+    # The allowlist root (or, failing that, the blocklist; others: the working copies of
+    # other submissions graded at the same time).
+    view_notes, view = rootfs.enter_view(job, jobdir, workspace, writable, readable, needed,
+                                         others)
+    notes += view_notes
+    # After the mounts, before nobody: init needs root to mount its /proc. The process
+    # that stays outside must die with the runner too (init and the rest die with it).
+    limits.die_with_parent(runner_pid)
+    why = limits.enter_pid_namespace(limits.PRIVATE_MOUNTS)
+    if why is None:
+        runner_pid = os.getppid()  # now the namespace's init
+        notes.append(("processes", "PID namespace: own; nothing the node starts outlives "
+                      "it" + ("" if limits.PROC_REMOUNTED else "; /proc not remounted")))
+    else:
+        notes.append(("processes", f"PID namespace not entered: {why}"))
+    why = limits.drop_to_nobody(readable, [workspace, *writable])
+    notes.append(("privileges", "privileges dropped to nobody" if why is None
+                  else f"privileges not dropped: {why}"))
+    return notes, view, runner_pid
 
 
 if __name__ == "__main__":
