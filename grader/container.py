@@ -181,47 +181,70 @@ def read_limits(root: Path | str = "/", affinity: int | None = None) -> Containe
     groups = _proc_groups(root)
     mounts = _cgroup_mounts(root)
     sources: list[str] = []
-    mem: int | None = None
-    mem_dir: Path | None = None
-    mem_version: str | None = None
     cpus = float(min(machine_cpus, affinity))
     if affinity < machine_cpus:
         sources.append(f"affinity: {affinity} CPU(s)")
-    versions = set()
+    versions: set[str] = set()
 
     # The v2 hierarchy, when the process has a group there and no v1 controller claims it.
     v2 = next((m for m in mounts if m.fstype == "cgroup2"), None)
     v1 = {c: m for m in mounts if m.fstype == "cgroup" for c in m.controllers}
+    mem, mem_dir, mem_version = _memory_limit(groups, v1, v2, sources, versions)
+    cpus = _cpu_quota(groups, v1, v2, cpus, sources, versions)
+    cpus = _cpuset(groups, v1, v2, cpus, sources)
+    if mem is not None and mem >= machine_mem:
+        mem = None  # a limit above the machine's memory limits nothing
+    return ContainerLimits(
+        memory_bytes=mem, cpus=cpus, machine_memory_bytes=machine_mem,
+        machine_cpus=machine_cpus,
+        cgroup="+".join(sorted(versions)) if versions else "none",
+        memory_dir=str(mem_dir) if mem_dir is not None else None, memory_version=mem_version,
+        sources=tuple(sources))
+
+
+def _memory_limit(groups: dict[str, str], v1: dict[str, _Mount], v2: _Mount | None, sources: list[str],
+                  versions: set[str]) -> tuple[int | None, Path | None, str | None]:
+    """The memory limit in force (v1's controller, else v2's), its group folder and version."""
     if "memory" in v1 and "memory" in groups:
         d = v1["memory"].group_dir(groups["memory"])
         limit = _smallest(d, v1["memory"].point, lambda p: _read_int(p / "memory.limit_in_bytes"))
-        mem_dir, mem_version = d, "v1"
         versions.add("v1")
         if limit is not None:
-            mem = limit
             sources.append(f"memory: {d}/memory.limit_in_bytes (or a parent's)")
-    elif v2 is not None and "" in groups:
+        return limit, d, "v1"
+    if v2 is not None and "" in groups:
         d = v2.group_dir(groups[""])
         limit = _smallest(d, v2.point, lambda p: _read_max(p / "memory.max"))
-        mem_dir, mem_version = d, "v2"
         versions.add("v2")
         if limit is not None:
-            mem = limit
             sources.append(f"memory: {d}/memory.max (or a parent's)")
+        return limit, d, "v2"
+    return None, None, None
+
+
+def _cpu_quota(groups: dict[str, str], v1: dict[str, _Mount], v2: _Mount | None, cpus: float,
+               sources: list[str], versions: set[str]) -> float:
+    """``cpus``, lowered to the CPU quota in force (v1's controller, else v2's)."""
     if "cpu" in v1 and "cpu" in groups:
         d = v1["cpu"].group_dir(groups["cpu"])
         quota = _smallest(d, v1["cpu"].point, _v1_quota)
         versions.add("v1")
         if quota is not None and quota < cpus:
-            cpus = quota
             sources.append(f"cpu: {d}/cpu.cfs_quota_us / cpu.cfs_period_us (or a parent's)")
+            return quota
     elif v2 is not None and "" in groups:
         d = v2.group_dir(groups[""])
         quota = _smallest(d, v2.point, _v2_quota)
         versions.add("v2")
         if quota is not None and quota < cpus:
-            cpus = quota
             sources.append(f"cpu: {d}/cpu.max (or a parent's)")
+            return quota
+    return cpus
+
+
+def _cpuset(groups: dict[str, str], v1: dict[str, _Mount], v2: _Mount | None, cpus: float,
+            sources: list[str]) -> float:
+    """``cpus``, lowered to the CPUs of the cpuset in force."""
     cpuset = None
     if "cpuset" in v1 and "cpuset" in groups:
         d = v1["cpuset"].group_dir(groups["cpuset"])
@@ -232,16 +255,9 @@ def read_limits(root: Path | str = "/", affinity: int | None = None) -> Containe
         cpuset = _cpu_count(d / "cpuset.cpus.effective")
         where = f"{d}/cpuset.cpus.effective"
     if cpuset is not None and cpuset < cpus:
-        cpus = float(cpuset)
         sources.append(f"cpuset: {where}")
-    if mem is not None and mem >= machine_mem:
-        mem = None  # a limit above the machine's memory limits nothing
-    return ContainerLimits(
-        memory_bytes=mem, cpus=cpus, machine_memory_bytes=machine_mem,
-        machine_cpus=machine_cpus,
-        cgroup="+".join(sorted(versions)) if versions else "none",
-        memory_dir=str(mem_dir) if mem_dir is not None else None, memory_version=mem_version,
-        sources=tuple(sources))
+        return float(cpuset)
+    return cpus
 
 
 # -- parsing ----------------------------------------------------------------------------------

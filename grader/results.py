@@ -57,32 +57,9 @@ def build_results(
         A JSON-able dict in Gradescope's format, with ``extra_data``.
     """
     public = {c.id: c.public for c in rubric.checks()}
-    tests = []
-    for n, res in enumerate(checks, start=1):
-        tests.append(
-            {
-                "name": res.name,
-                "number": f"{n}",
-                "score": _round(res.score),
-                "max_score": _round(res.max_score),
-                "status": res.status,
-                "output": res.output,
-                "output_format": "text",
-                "tags": [res.category, res.id],
-                "visibility": "visible" if public.get(res.id, True) else hidden_visibility,
-                "extra_data": {"check": res.id, "category": res.category, "details": res.details,
-                               "interpretations": res.interpretations},
-            }
-        )
-    categories: dict[str, dict[str, Any]] = {}
-    for cat in rubric.categories:
-        got = sum(r.score for r in checks if r.category == cat.id)
-        categories[cat.id] = {
-            "title": cat.title,
-            "score": _round(got),
-            "max_score": _round(cat.max_score),
-            "bonus": cat.bonus,
-        }
+    tests = [_test(n, res, "visible" if public.get(res.id, True) else hidden_visibility)
+             for n, res in enumerate(checks, start=1)]
+    categories = _categories(rubric, checks)
     total_tests = sum(r.score for r in checks)
     total_deduct = sum(d.points for d in deductions)
     score = 0.0 if grader_fault else max(0.0, total_tests + total_deduct)
@@ -112,6 +89,37 @@ def build_results(
             **meta,
         },
     }
+
+
+def _test(n: int, res: CheckResult, visibility: str) -> dict[str, Any]:
+    """One check's entry in Gradescope's ``tests`` list."""
+    return {
+        "name": res.name,
+        "number": f"{n}",
+        "score": _round(res.score),
+        "max_score": _round(res.max_score),
+        "status": res.status,
+        "output": res.output,
+        "output_format": "text",
+        "tags": [res.category, res.id],
+        "visibility": visibility,
+        "extra_data": {"check": res.id, "category": res.category, "details": res.details,
+                       "interpretations": res.interpretations},
+    }
+
+
+def _categories(rubric: Rubric, checks: list[CheckResult]) -> dict[str, dict[str, Any]]:
+    """Each category's title, score out of its maximum, and whether it is a bonus."""
+    categories: dict[str, dict[str, Any]] = {}
+    for cat in rubric.categories:
+        got = sum(r.score for r in checks if r.category == cat.id)
+        categories[cat.id] = {
+            "title": cat.title,
+            "score": _round(got),
+            "max_score": _round(cat.max_score),
+            "bonus": cat.bonus,
+        }
+    return categories
 
 
 def write_results(doc: dict[str, Any], out_dir: Path) -> Path:

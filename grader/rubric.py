@@ -114,44 +114,11 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
     Raises:
         RubricError: The file is missing or does not follow the rubric schema.
     """
-    if path is None:
-        path = rubrics_dir() / "assignment1.yaml"
-    path = Path(path)
-    if not path.suffix and not path.exists():
-        path = rubrics_dir() / f"{path}.yaml"
-    try:
-        doc = load_yaml(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise RubricError(f"{path}: no such rubric file") from exc
-    except (OSError, yaml.YAMLError) as exc:
-        raise RubricError(f"{path}: cannot read rubric: {exc}") from exc
-    if not isinstance(doc, dict):
-        raise RubricError(f"{path}: a rubric is a YAML mapping")
+    path = _rubric_path(path)
+    doc = _read_doc(path)
     base = path.parent
-    categories = []
-    for cat_id, cat in (_need(doc, "categories", path) or {}).items():
-        checks = []
-        total = 0.0
-        for chk in _need(cat, "checks", path, f"category {cat_id}: "):
-            spec = CheckSpec(
-                id=str(_need(chk, "id", path, f"category {cat_id}: ")),
-                category=cat_id,
-                name=str(chk.get("name", chk["id"])),
-                points=float(_need(chk, "points", path, f"check {chk.get('id')}: ")),
-                public=bool(chk.get("public", True)),
-                self_check=bool(chk.get("self_check", False)),
-                params=dict(chk.get("params") or {}),
-            )
-            total += spec.points
-            checks.append(spec)
-        max_score = float(cat.get("max_score", total))
-        if abs(total - max_score) > 1e-9:
-            raise RubricError(
-                f"{path}: category {cat_id}: checks add up to {total}, max_score is {max_score}"
-            )
-        categories.append(
-            Category(cat_id, str(cat.get("title", cat_id)), max_score, bool(cat.get("bonus")), checks)
-        )
+    categories = [_category(cat_id, cat, path)
+                  for cat_id, cat in (_need(doc, "categories", path) or {}).items()]
     ids = [c.id for cat in categories for c in cat.checks]
     if len(ids) != len(set(ids)):
         raise RubricError(f"{path}: check ids must be unique")
@@ -185,6 +152,52 @@ def load_rubric(path: Path | str | None = None) -> Rubric:
         engine=engine,
         ros=_ros_distro(doc, path),
     )
+
+
+def _rubric_path(path: Path | str | None) -> Path:
+    if path is None:
+        return rubrics_dir() / "assignment1.yaml"
+    path = Path(path)
+    if not path.suffix and not path.exists():
+        path = rubrics_dir() / f"{path}.yaml"
+    return path
+
+
+def _read_doc(path: Path) -> dict:
+    try:
+        doc = load_yaml(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise RubricError(f"{path}: no such rubric file") from exc
+    except (OSError, yaml.YAMLError) as exc:
+        raise RubricError(f"{path}: cannot read rubric: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise RubricError(f"{path}: a rubric is a YAML mapping")
+    return doc
+
+
+def _category(cat_id: str, cat: Any, path: Path) -> Category:
+    """One category and its checks, whose points must add up to its ``max_score``."""
+    checks = []
+    total = 0.0
+    for chk in _need(cat, "checks", path, f"category {cat_id}: "):
+        spec = CheckSpec(
+            id=str(_need(chk, "id", path, f"category {cat_id}: ")),
+            category=cat_id,
+            name=str(chk.get("name", chk["id"])),
+            points=float(_need(chk, "points", path, f"check {chk.get('id')}: ")),
+            public=bool(chk.get("public", True)),
+            self_check=bool(chk.get("self_check", False)),
+            params=dict(chk.get("params") or {}),
+        )
+        total += spec.points
+        checks.append(spec)
+    max_score = float(cat.get("max_score", total))
+    if abs(total - max_score) > 1e-9:
+        raise RubricError(
+            f"{path}: category {cat_id}: checks add up to {total}, max_score is {max_score}"
+        )
+    return Category(cat_id, str(cat.get("title", cat_id)), max_score, bool(cat.get("bonus")),
+                    checks)
 
 
 ROS_DISTROS = ("humble", "jazzy")

@@ -232,75 +232,85 @@ def collect_submissions(
     """
     roster = roster or {}
     input_path = Path(input_path)
-    items: list[tuple[str, object]] = []
     zf = None
     if input_path.is_dir():
-        for child in sorted(input_path.iterdir()):
-            if child.name.startswith(".") or child.name == "__MACOSX":
-                continue
-            # Every file of a Canvas-named download belongs to its student's submission;
-            # otherwise only folders, .py files and zips are submissions.
-            if (child.is_dir() or child.suffix.lower() in SUBMISSION_SUFFIXES
-                    or parse_canvas_name(child.name) is not None):
-                items.append((child.name, child))
+        items = _folder_items(input_path)
     elif input_path.is_file() and zipfile.is_zipfile(input_path):
         try:
             zf = zipfile.ZipFile(input_path)
         except (OSError, zipfile.BadZipFile, NotImplementedError, EOFError, ValueError) as exc:
             raise BatchError(f"{input_path}: cannot read the zip: {exc}") from exc
-        total = 0
-        for info in zf.infolist():
-            if info.is_dir():
-                continue
-            name = _entry_name(info.filename)
-            if name is None:
-                continue
-            # Canvas's download is flat; a Canvas-named file is its student's wherever it is.
-            base = name.rsplit("/", 1)[-1]
-            if parse_canvas_name(base) is None:
-                base = name
-            total += info.file_size
-            if total > MAX_TOTAL_BYTES:
-                raise BatchError(f"{input_path}: more than {MAX_TOTAL_BYTES} bytes uncompressed")
-            items.append((base, info))
     else:
         raise BatchError(f"{input_path}: neither a folder nor a zip of submissions")
     used: set[str] = set()
     subs: list[Submission] = []
     try:
+        if zf is not None:
+            items = _zip_items(zf, input_path)
         for g in _group(items, roster):
             key = _unique(g["key"], used)
-            members = g["members"]
-            cn = g["canvas"]
-            dest = Path(work_dir) / key
-            if len(members) == 1 and isinstance(members[0][1], Path) and cn is None:
-                path = members[0][1]
-            else:
-                if dest.exists():
-                    shutil.rmtree(dest)
-                for orig, src in members:
-                    target = dest / orig
-                    if isinstance(src, Path):
-                        if src.is_dir():
-                            shutil.copytree(src, target, symlinks=False)
-                        else:
-                            target.parent.mkdir(parents=True, exist_ok=True)
-                            shutil.copy2(src, target)
-                    else:
-                        _copy_member(zf, src, target)
-                single = len(members) == 1 and not g.get("folder")
-                path = dest / members[0][0] if single else dest
-            subs.append(
-                Submission(
-                    key=key,
-                    path=path,
-                    student=g["student"],
-                    late=g["late"],
-                    submission_id=cn.submission_id if cn else "",
-                    files=[m[0] for m in members],
-                )
-            )
+            subs.append(_submission(g, key, Path(work_dir) / key, zf))
     finally:
         if zf is not None:
             zf.close()
     return sorted(subs, key=lambda s: s.key)
+
+
+def _folder_items(folder: Path) -> list[tuple[str, object]]:
+    items: list[tuple[str, object]] = []
+    for child in sorted(folder.iterdir()):
+        if child.name.startswith(".") or child.name == "__MACOSX":
+            continue
+        # Every file of a Canvas-named download belongs to its student's submission;
+        # otherwise only folders, .py files and zips are submissions.
+        if (child.is_dir() or child.suffix.lower() in SUBMISSION_SUFFIXES
+                or parse_canvas_name(child.name) is not None):
+            items.append((child.name, child))
+    return items
+
+
+def _zip_items(zf: zipfile.ZipFile, input_path: Path) -> list[tuple[str, object]]:
+    items: list[tuple[str, object]] = []
+    total = 0
+    for info in zf.infolist():
+        if info.is_dir():
+            continue
+        name = _entry_name(info.filename)
+        if name is None:
+            continue
+        # Canvas's download is flat; a Canvas-named file is its student's wherever it is.
+        base = name.rsplit("/", 1)[-1]
+        if parse_canvas_name(base) is None:
+            base = name
+        total += info.file_size
+        if total > MAX_TOTAL_BYTES:
+            raise BatchError(f"{input_path}: more than {MAX_TOTAL_BYTES} bytes uncompressed")
+        items.append((base, info))
+    return items
+
+
+def _submission(g: dict, key: str, dest: Path, zf: zipfile.ZipFile | None) -> Submission:
+    """One student's group of files as a submission: a lone file or folder of a plain input
+    is graded in place; anything else is put together under ``dest``."""
+    members = g["members"]
+    cn = g["canvas"]
+    if len(members) == 1 and isinstance(members[0][1], Path) and cn is None:
+        path = members[0][1]
+    else:
+        if dest.exists():
+            shutil.rmtree(dest)
+        for orig, src in members:
+            target = dest / orig
+            if isinstance(src, Path):
+                if src.is_dir():
+                    shutil.copytree(src, target, symlinks=False)
+                else:
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(src, target)
+            else:
+                _copy_member(zf, src, target)
+        single = len(members) == 1 and not g.get("folder")
+        path = dest / members[0][0] if single else dest
+    return Submission(key=key, path=path, student=g["student"], late=g["late"],
+                      submission_id=cn.submission_id if cn else "",
+                      files=[m[0] for m in members])

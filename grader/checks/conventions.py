@@ -260,45 +260,9 @@ def read_plane_return(
     if all(k in ("none", "flag") for k in kinds):
         # (False, None), (None, None): the method says it found nothing.
         return PlaneReading("no plane (" + ", ".join(kinds) + ")", True, found=False)
-    names: list[str] = []
     notes: list[str] = []
-    normal = d = inliers = None
-    p4 = _pick(parts, ("vec4",), _MODEL_KEYS)
-    p3 = _pick(parts, ("vec3",), _NORMAL_KEYS)
-    pd = _pick(parts, ("scalar",), _D_KEYS)
-    pm = _pick(parts, ("mask",), _MASK_KEYS)
-    pi = _pick(parts, ("indices",), _MASK_KEYS)
-    pp = _pick(parts, ("points",), _POINT_KEYS)
-    scalars = [p for p in parts if p.kind == "scalar"]
-    if p4 is not None:
-        normal, d = p4.value[:3], float(p4.value[3])
-        names.append("model(4,)")
-    elif p3 is not None:
-        normal = p3.value
-        names.append("normal")
-        if pd is not None:
-            d = pd.value
-            names.append("d")
-    elif len(scalars) >= 4 and not any(k in ("mask", "indices", "points") for k in kinds[:4]):
-        normal = np.array([s.value for s in scalars[:3]])
-        d = scalars[3].value
-        names.append("a, b, c, d")
-    if pm is not None:
-        inliers = _orient_mask(pm.value, truth_inliers, "mask", notes)
-        names.append("mask")
-    elif pi is not None:
-        m = np.zeros(n, dtype=bool)
-        m[pi.value] = True
-        inliers = _orient_mask(m, truth_inliers, "index list", notes)
-        names.append("indices")
-    if pp is not None:
-        rows = _rows_in(pp.value, pts)
-        if inliers is None:
-            inliers = _orient_mask(rows, truth_inliers, "returned points", notes)
-        kept = (
-            inliers is not None and rows.sum() and np.sum(rows & ~inliers) >= np.sum(rows & inliers)
-        )
-        names.insert(0, "points_without_plane" if kept else "plane_points")
+    normal, d, names = _plane_model(parts, kinds)
+    inliers = _plane_inliers(parts, pts, truth_inliers, names, notes)
     found = None
     flag = _pick(parts, ("flag",), _FOUND_KEYS)
     if flag is not None:
@@ -321,6 +285,58 @@ def read_plane_return(
     if not readable:
         conv = "unreadable: " + ", ".join(kinds)
     return PlaneReading(conv, readable, found, normal, d, inliers, notes)
+
+
+def _plane_model(parts: list[Part], kinds: list[str]) -> tuple[Any, Any, list[str]]:
+    """The plane's normal and offset in a return's parts, and the names of the parts read."""
+    names: list[str] = []
+    normal = d = None
+    p4 = _pick(parts, ("vec4",), _MODEL_KEYS)
+    p3 = _pick(parts, ("vec3",), _NORMAL_KEYS)
+    pd = _pick(parts, ("scalar",), _D_KEYS)
+    scalars = [p for p in parts if p.kind == "scalar"]
+    if p4 is not None:
+        normal, d = p4.value[:3], float(p4.value[3])
+        names.append("model(4,)")
+    elif p3 is not None:
+        normal = p3.value
+        names.append("normal")
+        if pd is not None:
+            d = pd.value
+            names.append("d")
+    elif len(scalars) >= 4 and not any(k in ("mask", "indices", "points") for k in kinds[:4]):
+        normal = np.array([s.value for s in scalars[:3]])
+        d = scalars[3].value
+        names.append("a, b, c, d")
+    return normal, d, names
+
+
+def _plane_inliers(parts: list[Part], pts: np.ndarray, truth_inliers: np.ndarray | None,
+                   names: list[str], notes: list[str]) -> np.ndarray | None:
+    """Which points a return's mask, index list or points say are on the plane (oriented by
+    the truth: a mask of points kept is turned round); names the parts read."""
+    n = len(pts)
+    inliers = None
+    pm = _pick(parts, ("mask",), _MASK_KEYS)
+    pi = _pick(parts, ("indices",), _MASK_KEYS)
+    pp = _pick(parts, ("points",), _POINT_KEYS)
+    if pm is not None:
+        inliers = _orient_mask(pm.value, truth_inliers, "mask", notes)
+        names.append("mask")
+    elif pi is not None:
+        m = np.zeros(n, dtype=bool)
+        m[pi.value] = True
+        inliers = _orient_mask(m, truth_inliers, "index list", notes)
+        names.append("indices")
+    if pp is not None:
+        rows = _rows_in(pp.value, pts)
+        if inliers is None:
+            inliers = _orient_mask(rows, truth_inliers, "returned points", notes)
+        kept = (
+            inliers is not None and rows.sum() and np.sum(rows & ~inliers) >= np.sum(rows & inliers)
+        )
+        names.insert(0, "points_without_plane" if kept else "plane_points")
+    return inliers
 
 
 @dataclass
@@ -391,12 +407,35 @@ def read_cylinder_return(value: Any, pts: np.ndarray) -> CylinderReading:
     kinds = [p.kind for p in parts]
     names: list[str] = []
     notes: list[str] = []
-    center = axis = radius = inliers = None
     found = None
     flag = _pick(parts, ("flag",), _FOUND_KEYS)
     if flag is not None:
         found = bool(flag.value)
         names.append("found")
+    center, axis, radius = _cylinder_model(parts, names)
+    inliers = _cylinder_inliers(parts, pts, names)
+    if center is None and inliers is not None and inliers.sum() >= 3:
+        fit = _fit_circle_xz(pts[inliers])
+        if fit is not None:
+            center = fit[0]
+            if radius is None:
+                radius = fit[1]
+                notes.append("radius fitted to the returned inliers")
+            notes.append("centre fitted to the returned inliers (no centre in the return)")
+    readable = center is not None or inliers is not None
+    if found is None:
+        found = readable and (inliers is None or bool(inliers.any()))
+    elif found is False:
+        readable = True
+    conv = "(" + ", ".join(names) + ")" if names else "unreadable: " + ", ".join(kinds)
+    if isinstance(value, dict):
+        conv = "dict " + conv
+    return CylinderReading(conv, readable, found, center, axis, radius, inliers, notes)
+
+
+def _cylinder_model(parts: list[Part], names: list[str]) -> tuple[Any, Any, Any]:
+    """The centre, axis and radius in a cylinder return's parts; names the parts read."""
+    center = axis = radius = None
     vec7 = _pick(parts, ("vec7",), ("model",))
     vec3s = [p for p in parts if p.kind == "vec3"]
     keyed_c = (
@@ -412,14 +451,7 @@ def read_cylinder_return(value: Any, pts: np.ndarray) -> CylinderReading:
         center = keyed_c.value if keyed_c is not None else None
         axis = keyed_a.value if keyed_a is not None else None
     elif len(vec3s) >= 2:
-        # Which vector is the axis: the unit-length, near-vertical one.
-        def axis_score(v: np.ndarray) -> float:
-            nv = float(np.linalg.norm(v))
-            return abs(nv - 1.0) + (1.0 - abs(v[1]) / max(nv, 1e-9))
-
-        a_i = min(range(2), key=lambda i: axis_score(vec3s[i].value))
-        axis, center = vec3s[a_i].value, vec3s[1 - a_i].value
-        names.extend(["center", "axis"] if a_i == 1 else ["axis", "center"])
+        axis, center = _axis_and_center(vec3s, names)
     elif len(vec3s) == 1:
         v = vec3s[0].value
         nv = float(np.linalg.norm(v))
@@ -438,36 +470,37 @@ def read_cylinder_return(value: Any, pts: np.ndarray) -> CylinderReading:
     if radius is None and pr is not None:
         radius = pr.value
         names.append("radius")
+    return center, axis, radius
+
+
+def _axis_and_center(vec3s: list[Part], names: list[str]) -> tuple[Any, Any]:
+    """Of two unnamed vectors, which is the axis: the unit-length, near-vertical one."""
+    def axis_score(v: np.ndarray) -> float:
+        nv = float(np.linalg.norm(v))
+        return abs(nv - 1.0) + (1.0 - abs(v[1]) / max(nv, 1e-9))
+
+    a_i = min(range(2), key=lambda i: axis_score(vec3s[i].value))
+    names.extend(["center", "axis"] if a_i == 1 else ["axis", "center"])
+    return vec3s[a_i].value, vec3s[1 - a_i].value
+
+
+def _cylinder_inliers(parts: list[Part], pts: np.ndarray, names: list[str]) -> np.ndarray | None:
+    """The points a cylinder return's mask, index list or inlier points name."""
     pm = _pick(parts, ("mask",), _MASK_KEYS)
     pi = _pick(parts, ("indices",), _MASK_KEYS)
     pp = _pick(parts, ("points",), ("inliers", "points", "pts"))
     if pm is not None:
-        inliers = pm.value
         names.append("mask")
-    elif pi is not None:
-        inliers = np.zeros(n, dtype=bool)
+        return pm.value
+    if pi is not None:
+        inliers = np.zeros(len(pts), dtype=bool)
         inliers[pi.value] = True
         names.append("indices")
-    elif pp is not None:
-        inliers = _rows_in(pp.value, pts)
+        return inliers
+    if pp is not None:
         names.append("inlier_points")
-    if center is None and inliers is not None and inliers.sum() >= 3:
-        fit = _fit_circle_xz(pts[inliers])
-        if fit is not None:
-            center = fit[0]
-            if radius is None:
-                radius = fit[1]
-                notes.append("radius fitted to the returned inliers")
-            notes.append("centre fitted to the returned inliers (no centre in the return)")
-    readable = center is not None or inliers is not None
-    if found is None:
-        found = readable and (inliers is None or bool(inliers.any()))
-    elif found is False:
-        readable = True
-    conv = "(" + ", ".join(names) + ")" if names else "unreadable: " + ", ".join(kinds)
-    if isinstance(value, dict):
-        conv = "dict " + conv
-    return CylinderReading(conv, readable, found, center, axis, radius, inliers, notes)
+        return _rows_in(pp.value, pts)
+    return None
 
 
 # ----------------------------------------------------------------------------- HSV

@@ -79,42 +79,9 @@ def simulate_playback(
     gaps = np.diff(rel)
     period = float(np.median(gaps)) if len(gaps) else 1.0 / (2.0 * rate)
     loop_len = float(rel[-1]) + period  # --loop restarts one period after the last message
-    arrivals: list[tuple[float, int]] = []
-    k = 0
-    while True:
-        base = k * loop_len
-        if base > seconds:
-            break
-        for i in range(n):
-            t = base + float(rel[i])
-            if t <= seconds:
-                arrivals.append((t, i))
-        k += 1
-    queue: list[tuple[float, int]] = []
-    busy_until = 0.0
-    processed, dropped = [], []
-    starts: list[float] = []
-    qlen_at_arrival: list[int] = []
-    ai = 0
-    while ai < len(arrivals) or queue:
-        next_arrival = arrivals[ai][0] if ai < len(arrivals) else np.inf
-        if queue and busy_until <= next_arrival:
-            t0, idx = queue.pop(0)
-            start = max(busy_until, t0)
-            if start > seconds:
-                break
-            starts.append(start)
-            processed.append(idx)
-            busy_until = start + float(durations[idx])
-            continue
-        if ai >= len(arrivals):
-            break
-        t, idx = arrivals[ai]
-        ai += 1
-        queue.append((t, idx))
-        if len(queue) > depth:
-            dropped.append(queue.pop(0)[0])
-        qlen_at_arrival.append(len(queue))
+    arrivals = _arrivals(rel, loop_len, seconds)
+    processed, starts, dropped, qlen_at_arrival, queue = _executor(arrivals, durations, depth,
+                                                                   seconds)
     third = max(1, len(qlen_at_arrival) // 3)
     q_first = float(np.mean(qlen_at_arrival[:third])) if qlen_at_arrival else 0.0
     q_last = float(np.mean(qlen_at_arrival[-third:])) if qlen_at_arrival else 0.0
@@ -138,6 +105,57 @@ def simulate_playback(
         starts=starts,
         dropped_at=dropped,
     )
+
+
+def _arrivals(rel: np.ndarray, loop_len: float, seconds: float) -> list[tuple[float, int]]:
+    """(arrival time, frame) of every message the player sends in ``seconds``, looping."""
+    arrivals: list[tuple[float, int]] = []
+    k = 0
+    while True:
+        base = k * loop_len
+        if base > seconds:
+            break
+        for i in range(len(rel)):
+            t = base + float(rel[i])
+            if t <= seconds:
+                arrivals.append((t, i))
+        k += 1
+    return arrivals
+
+
+def _executor(arrivals: list[tuple[float, int]], durations: list[float], depth: int,
+              seconds: float) -> tuple[list[int], list[float], list[float], list[int],
+                                       list[tuple[float, int]]]:
+    """The single-threaded executor over a keep-last queue of ``depth``: (frames processed,
+    when each started, when each dropped message arrived, the queue's length at each
+    arrival, what is left in the queue)."""
+    queue: list[tuple[float, int]] = []
+    busy_until = 0.0
+    processed: list[int] = []
+    dropped: list[float] = []
+    starts: list[float] = []
+    qlen_at_arrival: list[int] = []
+    ai = 0
+    while ai < len(arrivals) or queue:
+        next_arrival = arrivals[ai][0] if ai < len(arrivals) else np.inf
+        if queue and busy_until <= next_arrival:
+            t0, idx = queue.pop(0)
+            start = max(busy_until, t0)
+            if start > seconds:
+                break
+            starts.append(start)
+            processed.append(idx)
+            busy_until = start + float(durations[idx])
+            continue
+        if ai >= len(arrivals):
+            break
+        t, idx = arrivals[ai]
+        ai += 1
+        queue.append((t, idx))
+        if len(queue) > depth:
+            dropped.append(queue.pop(0)[0])
+        qlen_at_arrival.append(len(queue))
+    return processed, starts, dropped, qlen_at_arrival, queue
 
 
 ROS_PARTS = (("setters", "message field setters"), ("publish", "publish"),

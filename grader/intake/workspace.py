@@ -140,46 +140,8 @@ def materialize(
     Raises:
         IntakeError: Too many files, too many bytes, a zip bomb, or a file cannot be written.
     """
-    entries = list(entries)
-    # The last of duplicate names wins (zip tools that append); say so.
-    by_name: dict[str, Entry] = {}
-    for e in entries:
-        if e.name in by_name:
-            notes.append(f"{e.name} appears twice in the archive; the last copy was used")
-        by_name[e.name] = e
-    entries = list(by_name.values())
-
-    chain = unwrap_prefix([e.name for e in entries if not is_junk(e.name)])
-    if chain:
-        prefix = "/".join(chain) + "/"
-        notes.append(f"unwrapped top folder {prefix}")
-        stripped = []
-        for e in entries:
-            if e.name.startswith(prefix):
-                e.name = e.name[len(prefix):]
-                stripped.append(e)
-            else:
-                skipped.append((e.name, "operating-system litter"))
-        entries = stripped
-
-    rules = SkipRules([e.name for e in entries], limits.per_file_bytes, limits.data_file_bytes)
-    kept: list[Entry] = []
-    reported_dirs: set[str] = set()
-    archives: list[Entry] = []
-    for e in entries:
-        hit = rules.skipped_dir(e.name)
-        if hit is not None:
-            if hit[0] not in reported_dirs:
-                reported_dirs.add(hit[0])
-                skipped.append(hit)
-            continue
-        why = rules.file_reason(e.name, e.size)
-        if why is not None:
-            skipped.append((e.name, why))
-        elif is_archive(e.name):
-            archives.append(e)
-        else:
-            kept.append(e)
+    entries = _unwrapped(_deduplicated(list(entries), notes), notes, skipped)
+    kept, archives = _sorted_out(entries, limits, skipped)
     if nested is not None and not kept and len(archives) == 1:
         if archives[0].name.lower().endswith(".zip"):
             return nested(archives[0])
@@ -201,6 +163,59 @@ def materialize(
     for e in sorted(kept, key=lambda x: x.name):
         total = _copy_entry(e, root, limits, total)
     return sorted(e.name for e in kept)
+
+
+def _deduplicated(entries: list[Entry], notes: list[str]) -> list[Entry]:
+    # The last of duplicate names wins (zip tools that append); say so.
+    by_name: dict[str, Entry] = {}
+    for e in entries:
+        if e.name in by_name:
+            notes.append(f"{e.name} appears twice in the archive; the last copy was used")
+        by_name[e.name] = e
+    return list(by_name.values())
+
+
+def _unwrapped(entries: list[Entry], notes: list[str],
+               skipped: list[tuple[str, str]]) -> list[Entry]:
+    """The entries with the folders that wrap all of them taken off their names."""
+    chain = unwrap_prefix([e.name for e in entries if not is_junk(e.name)])
+    if not chain:
+        return entries
+    prefix = "/".join(chain) + "/"
+    notes.append(f"unwrapped top folder {prefix}")
+    stripped = []
+    for e in entries:
+        if e.name.startswith(prefix):
+            e.name = e.name[len(prefix):]
+            stripped.append(e)
+        else:
+            skipped.append((e.name, "operating-system litter"))
+    return stripped
+
+
+def _sorted_out(entries: list[Entry], limits: IntakeLimits,
+                skipped: list[tuple[str, str]]) -> tuple[list[Entry], list[Entry]]:
+    """(the entries kept, the archives among them); what the skip rules leave out goes to
+    ``skipped`` (a skipped folder once)."""
+    rules = SkipRules([e.name for e in entries], limits.per_file_bytes, limits.data_file_bytes)
+    kept: list[Entry] = []
+    reported_dirs: set[str] = set()
+    archives: list[Entry] = []
+    for e in entries:
+        hit = rules.skipped_dir(e.name)
+        if hit is not None:
+            if hit[0] not in reported_dirs:
+                reported_dirs.add(hit[0])
+                skipped.append(hit)
+            continue
+        why = rules.file_reason(e.name, e.size)
+        if why is not None:
+            skipped.append((e.name, why))
+        elif is_archive(e.name):
+            archives.append(e)
+        else:
+            kept.append(e)
+    return kept, archives
 
 
 def _copy_entry(e: Entry, root: Path, limits: IntakeLimits, total: int) -> int:

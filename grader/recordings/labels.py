@@ -304,9 +304,19 @@ def label_points_dense(
     q = p[idx].astype(np.float64)  # the finite rows only: float32 widens exactly
     grow = noise_per_z2 * q[:, 2] * q[:, 2]
 
+    best_cyl = _dense_cylinders(q, frame, cylinder_tol + grow)
+    cylinder_index[idx] = best_cyl
+    best_plane = _dense_planes(q, frame, plane_tol + grow)
+    best_plane[best_cyl >= 0] = -1
+    plane_index[idx] = best_plane
+    return plane_index, cylinder_index
+
+
+def _dense_cylinders(q: np.ndarray, frame: TruthFrame, ctol: np.ndarray) -> np.ndarray:
+    """Per point of ``q`` (float64), the cylinder whose surface it is nearest within its
+    tolerance ``ctol`` (-1: none)."""
     best = np.full(len(q), np.inf)
     best_cyl = np.full(len(q), -1, dtype=np.int16)
-    ctol = cylinder_tol + grow
     for k, cyl in enumerate(frame.cylinders):
         axis = np.asarray(cyl.axis, dtype=np.float64)
         norm = np.linalg.norm(axis)
@@ -328,11 +338,14 @@ def label_points_dense(
         inside = (off <= tol) & (np.abs(along) <= cyl.height / 2 + tol) & (off < best[near])
         best[near[inside]] = off[inside]
         best_cyl[near[inside]] = k
-    cylinder_index[idx] = best_cyl
+    return best_cyl
 
+
+def _dense_planes(q: np.ndarray, frame: TruthFrame, ptol: np.ndarray) -> np.ndarray:
+    """Per point of ``q`` (float64), the plane within its tolerance ``ptol`` that its camera
+    ray meets first (-1: none)."""
     best = np.full(len(q), np.inf)
     best_plane = np.full(len(q), -1, dtype=np.int16)
-    ptol = plane_tol + grow
     for k, pl in enumerate(frame.planes):
         a, b, c, d = (float(x) for x in pl.coeffs)
         norm = float(np.sqrt(a * a + b * b + c * c))
@@ -350,6 +363,4 @@ def label_points_dense(
         inside = along_ray < best[near]
         best[near[inside]] = along_ray[inside]
         best_plane[near[inside]] = k
-    best_plane[best_cyl >= 0] = -1
-    plane_index[idx] = best_plane
-    return plane_index, cylinder_index
+    return best_plane

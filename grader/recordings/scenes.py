@@ -365,27 +365,7 @@ def render(
     us, vs = uu.astype(float), vv.astype(float)
     depth, surface, normal, d = cast(scene, pose, us, vs)
 
-    # Dropout at depth discontinuities, judged against the full-resolution neighbours.
-    if step == 1:
-        pad = np.pad(depth, 1, mode="edge")
-        nbs = [pad[1:-1, :-2], pad[1:-1, 2:], pad[:-2, 1:-1], pad[2:, 1:-1]]
-    else:
-        nbs = []
-        for du, dv in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-            nu = np.clip(uu + du, 0, WIDTH - 1).astype(float)
-            nv = np.clip(vv + dv, 0, HEIGHT_PX - 1).astype(float)
-            nbs.append(cast(scene, pose, nu, nv, normals=False)[0])
-    edge = _edges(depth, nbs)
-
-    # Grazing incidence: |cos| between the normal and the ray.
-    dn = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
-    cos = np.abs(normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]) / dn
-    p_drop = (
-        DROPOUT
-        + GRAZING_DROPOUT * np.clip((GRAZING_COS - cos) / GRAZING_COS, 0.0, 1.0)
-        + EDGE_DROPOUT * edge
-    )
-    dropped = drop_u[vv, uu] < p_drop
+    dropped = drop_u[vv, uu] < _dropout(scene, pose, depth, normal, d, uu, vv, step)
 
     with np.errstate(invalid="ignore"):
         sigma = NOISE_A + NOISE_B * depth * depth
@@ -395,16 +375,7 @@ def render(
     z = np.where(ok, z, np.nan)
     xyz = np.stack([(us - CX) / FX * z, (vs - CY) / FY * z, z], axis=-1).astype(np.float32)
 
-    # Colour comes from the image shifted by (sx, sy): registration and sync are imperfect.
-    cu = np.clip(uu + sx, 0, WIDTH - 1)
-    cv = np.clip(vv + sy, 0, HEIGHT_PX - 1)
-    if step == 1:
-        col = _shade_hits(scene, surface, normal)[:, cv, cu]
-    else:
-        col = _shade(scene, pose, cu.astype(float), cv.astype(float))
-    col = col * 255.0 + COLOR_NOISE * c_noise[:, cv, cu]
-    rgb = np.clip(np.round(col), 0, 255).astype(np.uint8)
-    rgb = np.moveaxis(rgb, 0, -1).reshape(-1, 3)
+    rgb = _colour(scene, pose, surface, normal, uu, vv, (int(sx), int(sy)), c_noise, step)
 
     h, w = vv.shape
     flat_surface = surface.reshape(-1)
@@ -422,6 +393,47 @@ def render(
         cylinder_surface=cyl_sids,
         step=step,
     )
+
+
+def _dropout(scene: Scene, pose: Pose, depth: np.ndarray, normal: np.ndarray, d: np.ndarray,
+             uu: np.ndarray, vv: np.ndarray, step: int) -> np.ndarray:
+    """Per pixel, the chance the sensor returns no depth: a base rate, more at grazing
+    incidence and at depth discontinuities (judged against the full-resolution neighbours)."""
+    if step == 1:
+        pad = np.pad(depth, 1, mode="edge")
+        nbs = [pad[1:-1, :-2], pad[1:-1, 2:], pad[:-2, 1:-1], pad[2:, 1:-1]]
+    else:
+        nbs = []
+        for du, dv in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            nu = np.clip(uu + du, 0, WIDTH - 1).astype(float)
+            nv = np.clip(vv + dv, 0, HEIGHT_PX - 1).astype(float)
+            nbs.append(cast(scene, pose, nu, nv, normals=False)[0])
+    edge = _edges(depth, nbs)
+    # Grazing incidence: |cos| between the normal and the ray.
+    dn = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+    cos = np.abs(normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]) / dn
+    return (
+        DROPOUT
+        + GRAZING_DROPOUT * np.clip((GRAZING_COS - cos) / GRAZING_COS, 0.0, 1.0)
+        + EDGE_DROPOUT * edge
+    )
+
+
+def _colour(scene: Scene, pose: Pose, surface: np.ndarray, normal: np.ndarray, uu: np.ndarray,
+            vv: np.ndarray, shift: tuple[int, int], c_noise: np.ndarray,
+            step: int) -> np.ndarray:
+    """The (N, 3) uint8 colours, from the image shifted by ``shift``: registration and sync
+    are imperfect."""
+    sx, sy = shift
+    cu = np.clip(uu + sx, 0, WIDTH - 1)
+    cv = np.clip(vv + sy, 0, HEIGHT_PX - 1)
+    if step == 1:
+        col = _shade_hits(scene, surface, normal)[:, cv, cu]
+    else:
+        col = _shade(scene, pose, cu.astype(float), cv.astype(float))
+    col = col * 255.0 + COLOR_NOISE * c_noise[:, cv, cu]
+    rgb = np.clip(np.round(col), 0, 255).astype(np.uint8)
+    return np.moveaxis(rgb, 0, -1).reshape(-1, 3)
 
 
 def _r(v: float) -> float:

@@ -250,31 +250,7 @@ class _FileScan:
             expr = expr[:197] + "..."
         value = self._first_arg_string(node, constants)
         if dyn.kind == "import":
-            modules = []
-            if value:
-                package = self._keyword_string(node, "package", constants)
-                if value.startswith(".") and package:
-                    value = _relative(value, package)
-                modules.append(value)
-                for extra in self._fromlist(node, constants):
-                    modules.append(f"{value}.{extra}")
-            hit = False
-            for module in modules:
-                rule = self.rules.match(module)
-                if rule is not None and rule.severity == "banned":
-                    self.add_rule(
-                        rule,
-                        *pos,
-                        module=module,
-                        kind="dynamic",
-                        note=f" (imported dynamically: {expr})",
-                    )
-                    hit = True
-            if not hit:
-                what = f" Resolved to '{value}'." if value else " The name is computed."
-                self.add(
-                    dyn.id, dyn.severity, f"{dyn.message}{what} [{expr}]", *pos, value, "dynamic"
-                )
+            self._dynamic_import(node, dyn, value, expr, constants, pos)
         elif dyn.kind == "code":
             what = (
                 " The code is a string the scan could read."
@@ -286,30 +262,65 @@ class _FileScan:
                 inner = SgRoot(value, "python").root()
                 self.run([(inner, 0, 0)], aliases, at=pos, depth=depth + 1)
         elif dyn.kind == "getattr":
-            args = [c for c in node.field("arguments").children() if c.is_named()]
-            if len(args) < 2:
-                return
-            base = dotted_name(args[0])
-            if base is None:
-                return
-            for qualname in sorted(self._resolve(base, aliases)):
-                name = resolve_string(args[1], constants)
-                if name is not None:
-                    rule = self.rules.match(f"{qualname}.{name}")
-                    if rule is not None:
-                        self.add_rule(
-                            rule,
-                            *pos,
-                            module=f"{qualname}.{name}",
-                            kind="dynamic",
-                            note=f" (looked up by name: {expr})",
-                        )
-                        return
-                elif self.rules.covers_module(qualname):
-                    self.add(
-                        dyn.id, dyn.severity, f"{dyn.message} [{expr}]", *pos, qualname, "dynamic"
+            self._dynamic_getattr(node, dyn, expr, aliases, constants, pos)
+
+    def _dynamic_import(self, node: Any, dyn: Any, value: str | None, expr: str,
+                        constants: dict[str, str], pos: tuple[int, int]) -> None:
+        """``importlib.import_module(...)`` and the like: the banned module it names, or a
+        note that the scan could not tell which."""
+        modules = []
+        if value:
+            package = self._keyword_string(node, "package", constants)
+            if value.startswith(".") and package:
+                value = _relative(value, package)
+            modules.append(value)
+            for extra in self._fromlist(node, constants):
+                modules.append(f"{value}.{extra}")
+        hit = False
+        for module in modules:
+            rule = self.rules.match(module)
+            if rule is not None and rule.severity == "banned":
+                self.add_rule(
+                    rule,
+                    *pos,
+                    module=module,
+                    kind="dynamic",
+                    note=f" (imported dynamically: {expr})",
+                )
+                hit = True
+        if not hit:
+            what = f" Resolved to '{value}'." if value else " The name is computed."
+            self.add(
+                dyn.id, dyn.severity, f"{dyn.message}{what} [{expr}]", *pos, value, "dynamic"
+            )
+
+    def _dynamic_getattr(self, node: Any, dyn: Any, expr: str, aliases: dict[str, set[str]],
+                         constants: dict[str, str], pos: tuple[int, int]) -> None:
+        """``getattr(module, "name")``: the banned attribute it reads, by rule or by module."""
+        args = [c for c in node.field("arguments").children() if c.is_named()]
+        if len(args) < 2:
+            return
+        base = dotted_name(args[0])
+        if base is None:
+            return
+        for qualname in sorted(self._resolve(base, aliases)):
+            name = resolve_string(args[1], constants)
+            if name is not None:
+                rule = self.rules.match(f"{qualname}.{name}")
+                if rule is not None:
+                    self.add_rule(
+                        rule,
+                        *pos,
+                        module=f"{qualname}.{name}",
+                        kind="dynamic",
+                        note=f" (looked up by name: {expr})",
                     )
                     return
+            elif self.rules.covers_module(qualname):
+                self.add(
+                    dyn.id, dyn.severity, f"{dyn.message} [{expr}]", *pos, qualname, "dynamic"
+                )
+                return
 
     def _keyword_string(self, call: Any, key: str, constants: dict[str, str]) -> str | None:
         for child in call.field("arguments").children():
