@@ -33,7 +33,10 @@ class Sources:
                 return str(real.relative_to(r))
         return None
 
-    def _file(self, rel: str) -> Path | None:
+    def _file(self, rel: str, line: int | None) -> Path | None:
+        # The submission's file ``rel``, when a line of it is asked for.
+        if not line:
+            return None
         for r in self.roots:
             p = (r / rel).resolve()
             if p.is_file() and (p == r or r in p.parents):
@@ -42,9 +45,7 @@ class Sources:
 
     def line(self, rel: str, line: int | None) -> str | None:
         """The text of line ``line`` of ``rel`` (stripped, at most 500 characters), or None."""
-        if not line:
-            return None
-        p = self._file(rel)
+        p = self._file(rel, line)
         if p is None:
             return None
         try:
@@ -55,9 +56,7 @@ class Sources:
 
     def loop_header(self, rel: str, line: int | None) -> int | None:
         """The first line of the innermost for/while loop of ``rel`` that holds ``line``."""
-        if not line:
-            return None
-        p = self._file(rel)
+        p = self._file(rel, line)
         if p is None:
             return None
         try:
