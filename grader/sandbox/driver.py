@@ -15,6 +15,7 @@ from typing import Any
 from grader.sandbox.encode import ArrayStore, config_json
 from grader.sandbox.feed import Feeder
 from grader.sandbox.guards import Guards, Seeder, SimClock
+from grader.sandbox.host import CallResult
 from grader.sandbox.probing import Prober
 from grader.sandbox.protocol import (
     MAX_LOGS_PER_FRAME,
@@ -84,7 +85,7 @@ class Driver:
             raise CallbackTimeout(f"did not finish within {self.armed_limit:g} s")
 
     def call_frame(self, fn: Callable[..., Any], *args: Any
-                   ) -> tuple[bool, Any, BaseException | None, float, float]:
+                   ) -> CallResult:
         """Call a frame's callback or timer under the frame's limit (:func:`own_speed_limit`);
         returns what :meth:`call` does."""
         self.armed_limit = own_speed_limit(self.slowest, self.floor, self.limit)
@@ -94,7 +95,7 @@ class Driver:
             self.armed_limit = self.limit
 
     def call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any
-             ) -> tuple[bool, Any, BaseException | None, float, float]:
+             ) -> CallResult:
         """Call student code under the per-call limit (``armed_limit``).
 
         The CPU seconds are the whole process's (every thread); ``self.run_delay`` is left
@@ -248,10 +249,10 @@ class Driver:
         tasks = self.job.get("frame_tasks", [])
         t0, f0 = int(self.resume.get("task", 0)), int(self.resume.get("frame", 0))
         for ti in range(t0, len(tasks)):
-            self.run_task(ti, tasks[ti], f0 if ti == t0 else 0)
+            self.feeder.run_task(ti, tasks[ti], f0 if ti == t0 else 0)
         p0 = int(self.resume.get("probe", 0)) if t0 >= len(tasks) else 0
         for pi in range(p0, len(self.job.get("probes", []))):
-            self.run_probe(pi, self.job["probes"][pi])
+            self.prober.run(pi, self.job["probes"][pi])
         self.emit({"ev": "done"})
 
     def _construct_by_main(self) -> tuple[bool, Any, BaseException | None, str]:
@@ -316,14 +317,6 @@ class Driver:
             out.append(f"[grader] {len(logs) - MAX_LOGS_PER_FRAME} more log lines not kept")
         logs.clear()
         return out
-
-    def run_task(self, ti: int, task: dict[str, Any], start: int) -> None:
-        """Feed one frame task from frame ``start`` (:meth:`Feeder.run_task`)."""
-        self.feeder.run_task(ti, task, start)
-
-    def run_probe(self, pi: int, spec: dict[str, Any]) -> None:
-        """Run one probe (:meth:`Prober.run`)."""
-        self.prober.run(pi, spec)
 
 
 def error_event(exc: BaseException, g: Guards) -> dict[str, Any]:

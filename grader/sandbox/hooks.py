@@ -14,7 +14,7 @@ from typing import Any, Protocol
 FLOOD = 16 << 20  # bytes written to stdout or stderr before the flood is named
 
 
-class Guards(Protocol):
+class GuardsAPI(Protocol):
     """What the hooks ask of the worker's guards (``grader.sandbox.guards.Guards``)."""
 
     emit: Any
@@ -52,7 +52,7 @@ class Guards(Protocol):
         ...
 
 
-def install(guards: Guards) -> None:
+def install(guards: GuardsAPI) -> None:
     """Install every hook (once, after the audit hook)."""
     _guard_import_module(guards)
     # ctypes.pythonapi is dlopen(NULL): every libc symbol (system, fork, open) without an
@@ -67,7 +67,7 @@ def install(guards: Guards) -> None:
     _guard_exit(guards)
 
 
-def _guard_import_module(guards: Guards) -> None:
+def _guard_import_module(guards: GuardsAPI) -> None:
     import importlib
 
     orig_import_module = importlib.import_module
@@ -81,7 +81,7 @@ def _guard_import_module(guards: Guards) -> None:
     importlib.import_module = import_module
 
 
-def _guard_output(guards: Guards) -> None:
+def _guard_output(guards: GuardsAPI) -> None:
     # Only the last 64 kB of output are kept; say once, with the line, who flooded it.
     class _Counted:
         def __init__(self, stream: Any, name: str) -> None:
@@ -101,7 +101,7 @@ def _guard_output(guards: Guards) -> None:
     sys.stderr = _Counted(sys.stderr, "stderr")
 
 
-def _guard_fork_exec(guards: Guards) -> None:
+def _guard_fork_exec(guards: GuardsAPI) -> None:
     # subprocess.Popen raises an audit event; the C function under it does not.
     import _posixsubprocess
     import subprocess
@@ -118,7 +118,7 @@ def _guard_fork_exec(guards: Guards) -> None:
     subprocess._fork_exec = fork_exec
 
 
-def _guard_dir_fd(guards: Guards) -> None:
+def _guard_dir_fd(guards: GuardsAPI) -> None:
     # The "open" audit event leaves out dir_fd, so a relative name would be judged against
     # the cwd; resolve it against the directory the descriptor names instead.
     import posix
@@ -142,7 +142,7 @@ def _guard_dir_fd(guards: Guards) -> None:
     os.open = posix.open = open_
 
 
-def _guard_signals(guards: Guards) -> None:
+def _guard_signals(guards: GuardsAPI) -> None:
     import signal
 
     owned = {signal.SIGALRM, signal.SIGUSR1}
@@ -169,7 +169,7 @@ def _guard_signals(guards: Guards) -> None:
     signal.signal, signal.alarm, signal.setitimer = sig, alarm, setitimer
 
 
-def _guard_exit(guards: Guards) -> None:
+def _guard_exit(guards: GuardsAPI) -> None:
     # os._exit ends the process at once; leave a note of where, for the error report.
     orig_exit = os._exit
 

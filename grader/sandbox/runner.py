@@ -104,6 +104,7 @@ class _Run:
                              on_held=lambda: self.watcher.on_held())
         self.watcher = Watcher(job, jobdir, self.ledger, self.events)
         self.budget_restarts = 0  # restarts that moved on to the next task, not faults
+        self.probe_try = False  # the probes' own try after the frames used up the restarts
         self.tails: list[str] = []
 
     # -- setup ----------------------------------------------------------------------------
@@ -139,7 +140,6 @@ class _Run:
         self.watcher.begin(start)
         resume: Resume | None = {"task": 0, "frame": 0, "probe": 0}
         attempt = 0
-        self.probe_try = False
         while resume is not None:
             death = self.watcher.attempt(attempt, resume)
             self.tails.append(death.output)

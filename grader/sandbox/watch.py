@@ -84,7 +84,6 @@ class Watcher:
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
         tail = _Tail(proc.stdout)
         reader = _LineReader(events)
-        reason = None
         if self.hold is not None:
             self.hold.working(True)
         try:

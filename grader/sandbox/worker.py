@@ -7,7 +7,6 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import traceback
 from pathlib import Path
 from typing import Any
@@ -102,6 +101,8 @@ def _watch_runner() -> None:
 
 def _run(job: dict[str, Any], jobdir: Path, resume: dict[str, Any], attempt: int,
          events: _Events, runner_pid: int) -> None:
+    import tempfile
+
     workspace, roots, real_ros = _preload(job, jobdir)
     out = jobdir / "out"
     scratch = Path(job["scratch"])
