@@ -16,8 +16,14 @@ unchanged (which must grade nothing). Printed:
 - submissions per minute (of the batch's wall time);
 - how busy the slots were: the jobs' time spent grading (each grade's slot time less what it
   waited for another grade's timing) over jobs x wall time;
-- per hang, how long it held its slot, and past its planned time: the slot time of the same
-  code without the hang (the reference's grade in this batch) plus the grader's timing share;
+- per hang, how long it held its slot, and past its planned time. Planned: the slot time of
+  the same code without the hang (the reference's grade in this batch), plus, for a node not
+  one of whose timing frames finished, the rubric's callback limit (120 s), which the grader
+  gives a first frame while the node's speed is unknown (a slow but honest node takes tens of
+  seconds a frame). Both are counted without the time the grade waited on another grade's
+  timing: the batch lends that slot to another submission meanwhile (grader/batch/runner.py),
+  so the wait holds no slot; the slot's whole time, the wait and the time past the
+  reference's grade alone are printed beside;
 - the peak memory of the batch (cgroup) and the kernel's OOM kills;
 - with ``--alone``, the lag verdicts of the nodes whose lag is measured (``ALONE``) compared
   to the same submissions graded alone (``grader batch --jobs 1`` on them only).
@@ -46,6 +52,8 @@ import make_variants  # noqa: E402
 from batch_cases.cases import sources  # noqa: E402
 from container import Cgroup  # noqa: E402 - bench/container.py
 from corpus.build import build as build_corpus  # noqa: E402
+
+from grader.rubric import load_rubric  # noqa: E402
 
 CASES = ["good", "renamed", "failing", "crashing", "hanging", "banned", "syntax"]
 # Not bug_no_voxel: without a voxel grid it takes 375 s at 1280x720, a fourth slow one.
@@ -154,7 +162,10 @@ def report(keys: list[str], out: Path, run: dict, cg: Cgroup | None) -> dict:
     slot = {k: g["end"] - g["start"] for k, g in grades.items()}
     busy = sum(slot[k] - grades[k]["held"] for k in grades) / (jobs * wall)
     held_share = sum(g["held"] for g in grades.values()) / (jobs * wall)
-    planned = slot.get("good")
+    # A grade waiting on another's timing lends its slot to the next submission: only the
+    # rest of its slot time is held.
+    own = {k: slot[k] - grades[k]["held"] for k in grades}
+    planned = own.get("good")
     print(run["stdout"].splitlines()[0])
     print(f"{len(keys)} submissions, {len(grades)} graded, jobs {jobs}, wall {wall:.0f} s: "
           f"{60 * len(grades) / wall:.2f} submissions/min")
@@ -162,12 +173,20 @@ def report(keys: list[str], out: Path, run: dict, cg: Cgroup | None) -> dict:
           f"{held_share:.1%}, idle the rest)")
     worst = 0.0
     for k in sorted(HANGS & set(slot)):
-        past = None if planned is None else slot[k] - planned
+        doc = json.loads((out / k / "results.json").read_text())
+        # No sample plan: not one timing frame finished, so the node's speed was never known.
+        unknown = (doc["extra_data"].get("sampling") or {}).get("seconds") is None
+        first = float(load_rubric(None).limits.get("callback_seconds", 120)) if unknown else 0.0
+        past_ref = None if planned is None else own[k] - planned
+        past = None if past_ref is None else past_ref - first
         worst = max(worst, past or 0.0)
-        status = json.loads((out / k / "results.json").read_text())["extra_data"].get("status")
-        print(f"  hang {k}: slot {slot[k]:.0f} s ({status}), past planned "
-              f"({'?' if planned is None else f'{planned:.0f}'} s, the reference's grade): "
-              f"{'?' if past is None else f'{past:.0f}'} s")
+        print(f"  hang {k}: held {own[k]:.0f} s (slot {slot[k]:.0f} s, of it "
+              f"{grades[k]['held']:.0f} s waiting on another grade's timing, the slot lent "
+              f"out); the reference's grade held {'?' if planned is None else f'{planned:.0f}'}"
+              f" s (slot {slot.get('good', 0):.0f} s): {'?' if past_ref is None else f'{past_ref:.0f}'}"
+              f" s past it; planned {'with' if unknown else 'without'} a first frame's "
+              f"{first:.0f} s (speed {'unknown' if unknown else 'known'}): "
+              f"{'?' if past is None else f'{past:.0f}'} s past planned")
     for k in sorted(SLOW & set(slot)):
         print(f"  slow {k}: slot {slot[k]:.0f} s")
     print(f"longest hold by a hang past planned: {worst:.0f} s")
@@ -180,7 +199,7 @@ def report(keys: list[str], out: Path, run: dict, cg: Cgroup | None) -> dict:
     print(f"results: {results} of {len(keys)}")
     return {"jobs": jobs, "wall": wall, "per_minute": 60 * len(grades) / wall, "busy": busy,
             "worst_hang_past_planned": worst, "peak_mb": peak, "oom_kills": kills,
-            "slots": slot, "results": results}
+            "slots": slot, "held": own, "results": results}
 
 
 def compare_alone(work: Path, extra: list[str]) -> None:

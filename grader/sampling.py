@@ -15,6 +15,12 @@ MAX_STRIDE = 1 << 10
 # times the slowest node the variants hold (bug_struct_decode, about 2.5 s a frame at
 # 1280x720, so 5 s under load) and leaves a worker's import and construction time to spare.
 HANG_FLOOR_SECONDS = 30.0
+# The same floor for a node that hung on a timing frame: it has shown it can, and at 30 s each
+# of its hangs (five, with the restarts, for one that loops on every other frame) held a batch's
+# slot for minutes. 10 s is still 40 times the reference's frame at 1280x720 (about 0.25 s) and
+# twice the slowest variant's under load; past 2 s a frame, five times the node's own time is
+# the bound either way.
+HUNG_NODE_FLOOR_SECONDS = 10.0
 
 
 @dataclass
@@ -119,21 +125,29 @@ def hung_on_timing(rec: Any) -> bool:
     return rec is not None and bool(rec.frames) and all(hung(f) for f in rec.frames)
 
 
-def hang_seconds(planned_seconds: float | None, limit: float) -> float:
+def hung_on_a_timing_frame(rec: Any) -> bool:
+    """Whether any timing frame the node was fed hung."""
+    return rec is not None and any(hung(f) for f in rec.frames)
+
+
+def hang_seconds(planned_seconds: float | None, limit: float,
+                 floor: float = HANG_FLOOR_SECONDS) -> float:
     """When the recordings' run stops one of the node's frames as a hang.
 
     Args:
         planned_seconds: The node's planned seconds for its slowest frame (None: every
             timing frame hung, so the node is planned as hung).
         limit: The rubric's callback limit (``limits.callback_seconds``).
+        floor: The least it may be: :data:`HANG_FLOOR_SECONDS`, or
+            :data:`HUNG_NODE_FLOOR_SECONDS` for a node that hung on a timing frame.
 
     Returns:
-        :data:`HANG_FACTOR` times the planned seconds, at least :data:`HANG_FLOOR_SECONDS`
-        (or the rubric's limit when that is shorter).
+        :data:`HANG_FACTOR` times the planned seconds, at least ``floor`` (or the rubric's
+        limit when that is shorter).
     """
     from grader.sandbox.protocol import HANG_FACTOR
 
-    floor = min(HANG_FLOOR_SECONDS, limit)
+    floor = min(floor, limit)
     return floor if planned_seconds is None else max(floor, HANG_FACTOR * planned_seconds)
 
 

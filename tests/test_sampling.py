@@ -231,3 +231,45 @@ def test_a_hung_frame_is_no_speed_and_the_hang_bound_rests_on_the_node() -> None
     assert hang_seconds(10.0, 120.0) == 50.0  # five times a slow node's own time
     assert hang_seconds(None, 120.0) == HANG_FLOOR_SECONDS
     assert hang_seconds(0.25, 5.0) == 5.0  # a rubric's shorter limit holds
+
+
+def test_a_node_that_hung_on_a_timing_frame_is_stopped_sooner_on_the_recordings() -> None:
+    """The recordings' hang bound: five times the node's own time, at least 30 s; at least
+    10 s for a node that hung on a timing frame (it has shown it can), whose every hang would
+    otherwise hold its slot 30 s more; a node that hung on every one is planned as hung."""
+    from grader.evidence import StudentError
+    from grader.grade.limits import recordings_limits
+    from grader.sampling import (
+        HANG_FLOOR_SECONDS,
+        HUNG_NODE_FLOOR_SECONDS,
+        hang_seconds,
+        hung_on_a_timing_frame,
+    )
+    from grader.sandbox.protocol import Limits
+
+    stuck = FrameRun(1, 0, False, seconds=30.0, error=StudentError("timeout", "did not finish"))
+    ok = FrameRun(0, 0, True, 0.25, 0.25)
+    clean = RecordingRun("timing", [ok, FrameRun(1, 0, True, 0.3, 0.3)], 2)
+    mixed = RecordingRun("timing", [ok, stuck], 2)
+    every = RecordingRun("timing", [stuck], 2)
+    crashed = RecordingRun("timing", [ok, FrameRun(1, 0, False, 0.1, 0.1,
+                                                   error=StudentError("exception", "boom"))], 2)
+    assert hung_on_a_timing_frame(mixed) and hung_on_a_timing_frame(every)
+    assert not hung_on_a_timing_frame(clean) and not hung_on_a_timing_frame(crashed)
+    assert not hung_on_a_timing_frame(None)
+    assert hang_seconds(0.25, 120.0, HUNG_NODE_FLOOR_SECONDS) == HUNG_NODE_FLOOR_SECONDS
+    assert hang_seconds(4.0, 120.0, HUNG_NODE_FLOOR_SECONDS) == 20.0  # a slow node's own 5x
+
+    lim = Limits(submission_seconds=600.0, callback_seconds=120.0, max_restarts=3)
+    assert recordings_limits(lim, 400.0, [0.25], clean).callback_seconds == HANG_FLOOR_SECONDS
+    assert recordings_limits(lim, 400.0, [0.25], crashed).callback_seconds == HANG_FLOOR_SECONDS
+    hung = recordings_limits(lim, 400.0, [0.25], mixed)
+    assert hung.callback_seconds == HUNG_NODE_FLOOR_SECONDS
+    assert hung.max_restarts == 3 and hung.submission_seconds == 400.0  # charged as before
+    planned_as_hung = recordings_limits(lim, 400.0, [], every)
+    assert planned_as_hung.callback_seconds == HUNG_NODE_FLOOR_SECONDS
+    assert planned_as_hung.max_restarts == 0
+    assert planned_as_hung.submission_seconds == 2 * HUNG_NODE_FLOOR_SECONDS
+    assert recordings_limits(lim, 400.0, [], None) == Limits(submission_seconds=400.0,
+                                                             callback_seconds=120.0,
+                                                             max_restarts=3)
