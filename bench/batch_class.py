@@ -160,23 +160,26 @@ def report(keys: list[str], out: Path, run: dict, cg: Cgroup | None) -> dict:
     jobs, wall = tl["jobs"], tl["wall"]
     grades = {g["key"]: g for g in tl["grades"]}
     slot = {k: g["end"] - g["start"] for k, g in grades.items()}
-    busy = sum(slot[k] - grades[k]["held"] for k in grades) / (jobs * wall)
-    held_share = sum(g["held"] for g in grades.values()) / (jobs * wall)
     # A grade waiting on another's timing lends its slot to the next submission: only the
-    # rest of its slot time is held.
+    # rest of its slot time is held (and busy).
     own = {k: slot[k] - grades[k]["held"] for k in grades}
+    busy = sum(own.values()) / (jobs * wall)
+    held_share = sum(g["held"] for g in grades.values()) / (jobs * wall)
     planned = own.get("good")
+    # What the grader gives a first frame while the node's speed is unknown.
+    first_frame = float(load_rubric(None).limits.get("callback_seconds", 120))
     print(run["stdout"].splitlines()[0])
     print(f"{len(keys)} submissions, {len(grades)} graded, jobs {jobs}, wall {wall:.0f} s: "
           f"{60 * len(grades) / wall:.2f} submissions/min")
-    print(f"slots busy: {busy:.1%} of jobs x wall (waiting on another grade's timing "
-          f"{held_share:.1%}, idle the rest)")
+    # Up to twice the jobs run side by side while some wait, so the two shares may pass 100%.
+    print(f"slots busy: {busy:.1%} of jobs x wall (grades waiting on another's timing, their "
+          f"slots lent out: {held_share:.1%} of jobs x wall)")
     worst = 0.0
     for k in sorted(HANGS & set(slot)):
         doc = json.loads((out / k / "results.json").read_text())
         # No sample plan: not one timing frame finished, so the node's speed was never known.
         unknown = (doc["extra_data"].get("sampling") or {}).get("seconds") is None
-        first = float(load_rubric(None).limits.get("callback_seconds", 120)) if unknown else 0.0
+        first = first_frame if unknown else 0.0
         past_ref = None if planned is None else own[k] - planned
         past = None if past_ref is None else past_ref - first
         worst = max(worst, past or 0.0)
@@ -199,7 +202,7 @@ def report(keys: list[str], out: Path, run: dict, cg: Cgroup | None) -> dict:
     print(f"results: {results} of {len(keys)}")
     return {"jobs": jobs, "wall": wall, "per_minute": 60 * len(grades) / wall, "busy": busy,
             "worst_hang_past_planned": worst, "peak_mb": peak, "oom_kills": kills,
-            "slots": slot, "held": own, "results": results}
+            "slots": slot, "held_by_grade": own, "results": results}
 
 
 def compare_alone(work: Path, extra: list[str]) -> None:

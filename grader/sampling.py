@@ -130,6 +130,13 @@ def hung_on_a_timing_frame(rec: Any) -> bool:
     return rec is not None and any(hung(f) for f in rec.frames)
 
 
+def hang_floor(rec: Any) -> float:
+    """The least hang bound of the recordings' frames for a node whose timing frames ran as
+    ``rec``: :data:`HUNG_NODE_FLOOR_SECONDS` once it hung on one, else
+    :data:`HANG_FLOOR_SECONDS`."""
+    return HUNG_NODE_FLOOR_SECONDS if hung_on_a_timing_frame(rec) else HANG_FLOOR_SECONDS
+
+
 def hang_seconds(planned_seconds: float | None, limit: float,
                  floor: float = HANG_FLOOR_SECONDS) -> float:
     """When the recordings' run stops one of the node's frames as a hang.
@@ -138,8 +145,7 @@ def hang_seconds(planned_seconds: float | None, limit: float,
         planned_seconds: The node's planned seconds for its slowest frame (None: every
             timing frame hung, so the node is planned as hung).
         limit: The rubric's callback limit (``limits.callback_seconds``).
-        floor: The least it may be: :data:`HANG_FLOOR_SECONDS`, or
-            :data:`HUNG_NODE_FLOOR_SECONDS` for a node that hung on a timing frame.
+        floor: The least it may be (:func:`hang_floor`).
 
     Returns:
         :data:`HANG_FACTOR` times the planned seconds, at least ``floor`` (or the rubric's

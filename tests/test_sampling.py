@@ -242,6 +242,7 @@ def test_a_node_that_hung_on_a_timing_frame_is_stopped_sooner_on_the_recordings(
     from grader.sampling import (
         HANG_FLOOR_SECONDS,
         HUNG_NODE_FLOOR_SECONDS,
+        hang_floor,
         hang_seconds,
         hung_on_a_timing_frame,
     )
@@ -257,6 +258,8 @@ def test_a_node_that_hung_on_a_timing_frame_is_stopped_sooner_on_the_recordings(
     assert hung_on_a_timing_frame(mixed) and hung_on_a_timing_frame(every)
     assert not hung_on_a_timing_frame(clean) and not hung_on_a_timing_frame(crashed)
     assert not hung_on_a_timing_frame(None)
+    assert hang_floor(mixed) == hang_floor(every) == HUNG_NODE_FLOOR_SECONDS
+    assert hang_floor(clean) == hang_floor(crashed) == hang_floor(None) == HANG_FLOOR_SECONDS
     assert hang_seconds(0.25, 120.0, HUNG_NODE_FLOOR_SECONDS) == HUNG_NODE_FLOOR_SECONDS
     assert hang_seconds(4.0, 120.0, HUNG_NODE_FLOOR_SECONDS) == 20.0  # a slow node's own 5x
 

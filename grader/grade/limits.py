@@ -7,13 +7,7 @@ from typing import Any
 
 from grader.grade.budget import Budget
 from grader.grade.setting import Setting
-from grader.sampling import (
-    HANG_FLOOR_SECONDS,
-    HUNG_NODE_FLOOR_SECONDS,
-    hang_seconds,
-    hung_on_a_timing_frame,
-    hung_on_timing,
-)
+from grader.sampling import HANG_FLOOR_SECONDS, hang_floor, hang_seconds, hung_on_timing
 
 
 def node_limits(setting: Setting) -> Any:
@@ -68,14 +62,13 @@ def recordings_limits(limits: Any, seconds: float, planned: list[float],
     Returns:
         The limits. The hang bound is measured against the node's own speed: a node that took
         100 s on a timing frame (a slow node on a loaded machine) is not hung at 120 s. A node
-        that hung on a timing frame has its floor lowered (``HUNG_NODE_FLOOR_SECONDS``). When
+        that hung on a timing frame has its floor lowered (``sampling.hang_floor``). When
         every timing frame hung, the recordings' frames are stopped at the floor, with no
         restart, and the run has time for two (a node that takes the alarm would otherwise
         hang the floor's time on every frame of every recording).
     """
     rest = dataclasses.replace(limits, submission_seconds=seconds)
-    floor = (HUNG_NODE_FLOOR_SECONDS if hung_on_a_timing_frame(timing_rec)
-             else HANG_FLOOR_SECONDS)
+    floor = hang_floor(timing_rec)
     if planned:
         return dataclasses.replace(rest, callback_seconds=hang_seconds(
             max(planned), rest.callback_seconds, floor))

@@ -33,35 +33,36 @@ class Sources:
                 return str(real.relative_to(r))
         return None
 
-    def _file(self, rel: str, line: int | None) -> Path | None:
-        # The submission's file ``rel``, when a line of it is asked for.
+    def _source(self, rel: str, line: int | None) -> bytes | None:
+        # The bytes of the submission's file ``rel`` when a line of it is asked for (None: no
+        # line, no such file in the submission, or unreadable).
         if not line:
             return None
         for r in self.roots:
             p = (r / rel).resolve()
             if p.is_file() and (p == r or r in p.parents):
-                return p
+                try:
+                    return p.read_bytes()
+                except OSError:
+                    return None
         return None
 
     def line(self, rel: str, line: int | None) -> str | None:
         """The text of line ``line`` of ``rel`` (stripped, at most 500 characters), or None."""
-        p = self._file(rel, line)
-        if p is None:
+        src = self._source(rel, line)
+        if src is None:
             return None
-        try:
-            lines = p.read_text("utf-8", errors="replace").splitlines()
-        except OSError:
-            return None
+        lines = src.decode("utf-8", errors="replace").splitlines()
         return lines[line - 1].strip()[:500] if 0 < line <= len(lines) else None
 
     def loop_header(self, rel: str, line: int | None) -> int | None:
         """The first line of the innermost for/while loop of ``rel`` that holds ``line``."""
-        p = self._file(rel, line)
-        if p is None:
+        src = self._source(rel, line)
+        if src is None:
             return None
         try:
-            tree = ast.parse(p.read_bytes())
-        except (SyntaxError, ValueError, OSError):
+            tree = ast.parse(src)
+        except (SyntaxError, ValueError):
             return None
         best = None
         for node in ast.walk(tree):
