@@ -240,6 +240,10 @@ def test_small_batch_outputs(small_batch: dict) -> None:
     assert len(done) == 3 and done[-1].startswith("[3/3] ") and "failures: 1" in done[-1]
     timeline = json.loads((out / ".batch" / "timeline.json").read_text())
     assert timeline["jobs"] == 2 and len(timeline["grades"]) == 3
+    # The hanging one (a sleep in a while True) is started first, before the two in key order.
+    assert first.endswith("started the longest expected first (1 by signs of slow code)")
+    start = {g["key"]: g["start"] for g in timeline["grades"]}
+    assert start["evanseve_1005"] <= min(start.values())
     good = results(out, "alvarezana_1001")
     assert good["extra_data"]["grader_fault"] is False and good["score"] > 5
     assert results(out, "chenchloe_1003")["score"] < good["score"]
@@ -285,6 +289,8 @@ def test_rerun_regrades_nothing_then_only_the_changed_one(small_batch: dict) -> 
     proc = batch(*args)
     assert proc.returncode == 0, proc.stderr
     assert "1 graded now, 2 unchanged" in proc.stdout
+    assert proc.stdout.splitlines()[0].endswith(
+        "started the longest expected first (1 by an earlier run's time)")
     after = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/results.json")}
     changed = {k for k in after if after[k] != before[k]}
     assert changed == {"chenchloe_1003"}

@@ -28,8 +28,11 @@ from grader.batch.gradebook import (
     write_grades_csv,
     write_summary_csv,
 )
+from grader.batch.order import describe as describe_order
+from grader.batch.order import expect, longest_first
 from grader.batch.plan import JobPlan, plan_jobs
 from grader.batch.shards import partition, write_shard
+from grader.batch.similarity import submission_source
 from grader.batch.state import Manifest, job_key, submission_sha256
 from grader.results import fault_results, write_results
 from grader.rubric import Rubric, RubricError, load_rubric, rubric_fingerprint
@@ -366,8 +369,12 @@ def run_batch(opts: BatchOptions) -> BatchResult:
                                     opts.force)
         except ValueError as exc:
             raise BatchError(str(exc)) from exc
+        expected = expect([j.sub.key for j in jobs], manifest.entries,
+                          {j.sub.key: submission_source(j.sub.path) for j in jobs})
+        rank = {k: i for i, k in enumerate(longest_first(list(expected), expected))}
+        jobs.sort(key=lambda j: rank[j.sub.key])
         say(f"{result.plan.describe()}; {len(jobs)} to grade{part}, "
-            f"{len(result.skipped)} unchanged")
+            f"{len(result.skipped)} unchanged; started {describe_order(expected)}")
         _grade_jobs(opts, jobs, result, manifest, fp, limit, work)
     else:
         say(f"grader batch: nothing to grade{part}: all {len(subs)} submission(s) unchanged "
@@ -437,7 +444,8 @@ def _grade_jobs(opts: BatchOptions, jobs: list[Job], result: BatchResult, manife
                 manifest.record(job.sub.key, {"job_key": job.key, "sha256": job.sha256,
                                               "rubric": fp, "status": status,
                                               "score": doc.get("score"),
-                                              "seconds": round(job.ended - job.started, 2)})
+                                              "seconds": round(job.ended - job.started, 2),
+                                              "held": round(job.held, 2)})
                 timeline.append({"key": job.sub.key, "status": status,
                                  "start": round(job.started - t_start, 2),
                                  "end": round(job.ended - t_start, 2),

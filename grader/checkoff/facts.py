@@ -277,30 +277,46 @@ def _settings(facts: Facts, rel: str, root: SgNode, lines: list[str]) -> None:
             facts.settings.setdefault(name, Setting(name, val, _ref(rel, node, lines)))
 
 
+def point_loop_over(node: SgNode) -> str | None:
+    """What a ``for`` loop or comprehension iterates, when that is a cloud's points.
+
+    Args:
+        node: A ``for_statement`` or ``for_in_clause``.
+
+    Returns:
+        The iterated expression (``pts``, ``self.points``, ``read_points(msg)``), or None
+        when the loop goes over something else (iterations, clusters, colours).
+    """
+    right = node.field("right")
+    if right is None:
+        return None
+    it = right.text().replace(" ", "")
+    over = None
+    m = re.match(r"range\(len\((\w+(?:\.\w+)*)\)\)", it) or re.match(
+        r"range\((\w+(?:\.\w+)*)\.shape\[0\]\)", it)
+    if m:
+        over = m.group(1).split(".")[-1]
+    elif re.match(r"(?:enumerate|zip)\(", it):
+        inner = re.findall(r"[(,](\w+)", it)
+        over = next((x for x in inner if x in _POINT_NAMES), None)
+    elif re.fullmatch(r"[\w.]+", it) and it.split(".")[-1] in _POINT_NAMES:
+        over = it  # pts, self.points, msg.points, ...
+    elif "read_points" in it or "iter_unpack" in it:
+        over = it
+    if over is None:
+        return None
+    last = over.split(".")[-1]
+    if not (last in _POINT_NAMES or "read_points" in it or "unpack" in it
+            or any(w in last for w in ("pts", "point", "cloud"))):
+        return None
+    return over
+
+
 def _loops(facts: Facts, rel: str, root: SgNode, lines: list[str], funcs) -> None:
     nodes = list(root.find_all(kind="for_statement")) + list(root.find_all(kind="for_in_clause"))
     for node in nodes:
-        right = node.field("right")
-        if right is None:
-            continue
-        it = right.text().replace(" ", "")
-        over = None
-        m = re.match(r"range\(len\((\w+(?:\.\w+)*)\)\)", it) or re.match(
-            r"range\((\w+(?:\.\w+)*)\.shape\[0\]\)", it)
-        if m:
-            over = m.group(1).split(".")[-1]
-        elif re.match(r"(?:enumerate|zip)\(", it):
-            inner = re.findall(r"[(,](\w+)", it)
-            over = next((x for x in inner if x in _POINT_NAMES), None)
-        elif re.fullmatch(r"[\w.]+", it) and it.split(".")[-1] in _POINT_NAMES:
-            over = it  # pts, self.points, msg.points, ...
-        elif "read_points" in it or "iter_unpack" in it:
-            over = it
+        over = point_loop_over(node)
         if over is None:
-            continue
-        last = over.split(".")[-1]
-        if not (last in _POINT_NAMES or "read_points" in it or "unpack" in it
-                or last.endswith(("pts", "points", "cloud"))):
             continue
         enc = _enclosing(node, funcs)
         facts.loops.append({"ref": _ref(rel, node, lines), "function": enc.qualname if enc else None,

@@ -42,11 +42,15 @@ def sources() -> dict[str, str]:
 
 def _colcon_zip(code: str) -> bytes:
     buf = io.BytesIO()
+    files = {"ws/src/cyl_pkg/package.xml": "<package><name>cyl_pkg</name></package>\n",
+             "ws/src/cyl_pkg/setup.py": "from setuptools import setup\nsetup(name='cyl_pkg')\n",
+             "ws/src/cyl_pkg/cyl_pkg/__init__.py": "",
+             "ws/src/cyl_pkg/cyl_pkg/cylinder_node.py": code}
     with zipfile.ZipFile(buf, "w") as zf:
-        zf.writestr("ws/src/cyl_pkg/package.xml", "<package><name>cyl_pkg</name></package>\n")
-        zf.writestr("ws/src/cyl_pkg/setup.py", "from setuptools import setup\nsetup(name='cyl_pkg')\n")
-        zf.writestr("ws/src/cyl_pkg/cyl_pkg/__init__.py", "")
-        zf.writestr("ws/src/cyl_pkg/cyl_pkg/cylinder_node.py", code)
+        for name, text in files.items():
+            # A fixed time: the same zip written twice has the same bytes (and hash), even when
+            # a second turns between the two.
+            zf.writestr(zipfile.ZipInfo(name, date_time=(2024, 9, 1, 12, 0, 0)), text)
     return buf.getvalue()
 
 
