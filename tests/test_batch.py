@@ -241,7 +241,7 @@ def test_small_batch_outputs(small_batch: dict) -> None:
     timeline = json.loads((out / ".batch" / "timeline.json").read_text())
     assert timeline["jobs"] == 2 and len(timeline["grades"]) == 3
     # The hanging one (a sleep in a while True) is started first, before the two in key order.
-    assert first.endswith("started the longest expected first (1 by signs of slow code)")
+    assert first.endswith("started the longest expected first (1 with signs of slow code)")
     start = {g["key"]: g["start"] for g in timeline["grades"]}
     assert start["evanseve_1005"] <= min(start.values())
     good = results(out, "alvarezana_1001")

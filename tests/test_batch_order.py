@@ -8,7 +8,6 @@ import pytest
 from batch_cases.cases import sources
 
 from grader.batch.order import (
-    SLOW_FACTOR,
     TYPICAL_SECONDS,
     describe,
     expect,
@@ -37,16 +36,17 @@ CALLBACK = "class N:\n    def listener_callback(self, msg):\n"
     ("        normals = [self.normal(p) for p in self.points]\n",
      "a Python loop over `self.points`"),
     ("        time.sleep(4.0)\n", "`sleep`"),
-    ("        while True:\n            pass\n", "a `while True` with no `break` or `return`"),
+    ("        while True:\n            pass\n", "a `while True` with no `break`"),
     # A break that leaves only the inner loop leaves the outer one endless.
     ("        while True:\n            for i in range(3):\n                break\n",
-     "a `while True` with no `break` or `return`"),
+     "a `while True` with no `break`"),
     ("        while True:\n            def f():\n                return 1\n",
-     "a `while True` with no `break` or `return`"),
+     "a `while True` with no `break`"),
 ])
 def test_signs_of_slow_code(body: str, sign: str) -> None:
     found = slow_signs(CALLBACK + body)
-    assert any(sign in s for s in found), found
+    assert any(sign in s.text for s in found), found
+    assert {s.kind for s in found} == {"hang" if "while" in sign else "slow"}
 
 
 @pytest.mark.parametrize("body", [
@@ -55,6 +55,7 @@ def test_signs_of_slow_code(body: str, sign: str) -> None:
     "        for c in clusters:\n            pass\n",
     "        while True:\n            if done():\n                break\n",
     "        while True:\n            return 1\n",
+    "        while True:\n            raise StopIteration\n",
     "        pts = point_cloud2.read_points_numpy(msg)\n",  # one array, not a tuple a point
 ])
 def test_no_sign_in_vectorised_code(body: str) -> None:
@@ -65,7 +66,8 @@ def test_the_reference_and_the_example_submissions_show_no_sign() -> None:
     assert slow_signs((REPO / "reference" / "cylinder_node.py").read_text("utf-8")) == []
     src = sources()
     assert slow_signs(src["good"]) == [] and slow_signs(src["failing"]) == []
-    assert slow_signs(src["hanging"])  # a callback that sleeps in a while True
+    # A callback that sleeps in a while True: a sleep (slow) and an endless loop.
+    assert [s.kind for s in slow_signs(src["hanging"])] == ["slow", "hang"]
 
 
 def test_signs_are_read_from_every_file_of_a_folder(tmp_path: Path) -> None:
@@ -74,28 +76,35 @@ def test_signs_are_read_from_every_file_of_a_folder(tmp_path: Path) -> None:
     (tmp_path / "pkg" / "decode.py").write_text(
         "def decode(msg):\n    return [struct.unpack('f', msg.data[o:o + 4]) "
         "for o in range(0, len(msg.data), 16)]\n", "utf-8")
-    assert slow_signs(submission_source(tmp_path)) == ["`struct.unpack` in a loop"]
+    assert [s.text for s in slow_signs(submission_source(tmp_path))] == [
+        "`struct.unpack` in a loop"]
 
 
-def test_an_earlier_runs_time_comes_first_then_slow_code_then_key_order(tmp_path: Path) -> None:
+def test_an_earlier_runs_time_comes_first_then_the_rubrics_limits(tmp_path: Path) -> None:
     m = Manifest(tmp_path / "manifest.json")
     # An earlier run under another rubric (another job key): its own time is the slot less
     # what it waited on other grades' timing.
     m.record("b", {"job_key": "old", "seconds": 300.0, "held": 200.0})
-    m.record("c", {"job_key": "old", "seconds": 500.0})
+    m.record("c", {"job_key": "old", "seconds": 700.0})
     m.record("d", {"job_key": "old", "seconds": "?"})  # unreadable: not a time
-    keys = ["a", "b", "c", "d", "e", "slow"]
-    src = {k: "x = 1\n" for k in keys} | {"slow": CALLBACK + "        time.sleep(1)\n"}
-    exp = expect(keys, Manifest(tmp_path / "manifest.json").entries, src)
+    keys = ["a", "b", "c", "d", "e", "hangs", "slow"]
+    src = {k: "x = 1\n" for k in keys} | {"slow": CALLBACK + "        time.sleep(1)\n",
+                                          "hangs": CALLBACK + "        while True:\n"
+                                                              "            pass\n"}
+    limits = {"submission_seconds": 600, "callback_seconds": 120}
+    exp = expect(keys, Manifest(tmp_path / "manifest.json").entries, src, limits)
     assert exp["b"].seconds == 100.0 and exp["b"].source == "earlier run"
-    assert exp["c"].seconds == 500.0
-    typical = (100.0 + 500.0) / 2  # the median of the earlier runs
+    assert exp["c"].seconds == 700.0
+    typical = (100.0 + 700.0) / 2  # the median of the earlier runs
     assert exp["a"].seconds == typical and exp["a"].source == "typical"
     assert exp["d"].source == "typical"
-    assert exp["slow"].seconds == SLOW_FACTOR * typical and exp["slow"].signs == ("`sleep`",)
-    assert longest_first(keys, exp) == ["slow", "c", "a", "d", "e", "b"]
+    # Slow code spends the submission's whole time; an endless loop is stopped after the
+    # first frame's limit.
+    assert exp["slow"].seconds == 600.0 and exp["slow"].signs == ("`sleep`",)
+    assert exp["hangs"].seconds == typical + 120.0 and exp["hangs"].source == "endless loop"
+    assert longest_first(keys, exp) == ["c", "slow", "hangs", "a", "d", "e", "b"]
     assert describe(exp) == ("the longest expected first (2 by an earlier run's time, "
-                             "1 by signs of slow code)")
+                             "1 with signs of slow code, 1 with an endless loop)")
 
 
 def test_nothing_known_keeps_key_order() -> None:
@@ -103,3 +112,12 @@ def test_nothing_known_keeps_key_order() -> None:
     assert {e.seconds for e in exp.values()} == {TYPICAL_SECONDS}
     assert longest_first(["b", "a"], exp) == ["a", "b"]
     assert describe(exp) == "in key order (nothing known of their times)"
+
+
+def test_short_limits_still_put_slow_code_first() -> None:
+    # A small rubric's limits are below the typical time: all expect the same, ties broken
+    # by kind.
+    src = {"a": "x = 1\n", "b": CALLBACK + "        while True:\n            pass\n",
+           "c": CALLBACK + "        time.sleep(1)\n"}
+    exp = expect(["a", "b", "c"], {}, src, {"submission_seconds": 10, "callback_seconds": 0})
+    assert longest_first(["a", "b", "c"], exp) == ["c", "b", "a"]

@@ -370,7 +370,8 @@ def run_batch(opts: BatchOptions) -> BatchResult:
         except ValueError as exc:
             raise BatchError(str(exc)) from exc
         expected = expect([j.sub.key for j in jobs], manifest.entries,
-                          {j.sub.key: submission_source(j.sub.path) for j in jobs})
+                          {j.sub.key: submission_source(j.sub.path) for j in jobs},
+                          opts.rubric.limits)
         rank = {k: i for i, k in enumerate(longest_first(list(expected), expected))}
         jobs.sort(key=lambda j: rank[j.sub.key])
         say(f"{result.plan.describe()}; {len(jobs)} to grade{part}, "
