@@ -121,3 +121,16 @@ def test_short_limits_still_put_slow_code_first() -> None:
            "c": CALLBACK + "        time.sleep(1)\n"}
     exp = expect(["a", "b", "c"], {}, src, {"submission_seconds": 10, "callback_seconds": 0})
     assert longest_first(["a", "b", "c"], exp) == ["c", "b", "a"]
+
+
+def test_a_hostile_file_of_deep_nesting_is_read_in_linear_time() -> None:
+    # 300 KB of nested calls: a walk up from every call would be quadratic (ast-grep finds a
+    # parent from the root). Counted, not timed: the work must not grow with the nesting.
+    n = 20_000
+    src = "x = " + "struct.unpack(" * n + "1" + ")" * n + "\n"
+    assert slow_signs(src) == []  # none of them in a loop
+    few = "".join("while True:\n    for p in pts:\n        struct.unpack(b)\n" for _ in range(150))
+    assert [s.kind for s in slow_signs(few)] == ["slow", "slow", "hang"]
+    # Thousands of loops: not a node written by hand; the nesting is not read.
+    many = "".join("while True:\n    for p in pts:\n        struct.unpack(b)\n" for _ in range(5000))
+    assert [s.text for s in slow_signs(many)] == ["a Python loop over `pts`"]

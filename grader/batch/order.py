@@ -15,6 +15,10 @@ from grader.checkoff.facts import point_loop_over
 # slot at 1280x720 on 2 cores (bench/batch_class.py).
 TYPICAL_SECONDS = 140.0
 _TIES = {"slow code": 0, "endless loop": 1}
+# Bounds on the work for one file, far past what a node has: at most _MOST calls or exits of
+# one kind looked at, and the nesting read only with at most _NESTED loops and functions.
+_MOST = 100
+_NESTED = 500
 _DECODE_CALLS = {"unpack", "unpack_from", "iter_unpack"}
 _POINT_READERS = {"read_points", "read_points_list"}
 _SLEEPS = {"time.sleep", "sleep"}
@@ -65,8 +69,16 @@ def slow_signs(source: str) -> list[Sign]:
     if over is not None:
         signs.append(Sign("slow", f"a Python loop over `{over}`"))
     calls = [(c, _callee(c)) for c in root.find_all(kind="call")]
-    decode = next((f for c, f in calls if f.rsplit(".", 1)[-1] in _DECODE_CALLS
-                   and _inside_loop(c)), None)
+    # Spans, not parent walks: ast-grep finds a node's parent from the root, so walking up
+    # from every call would be quadratic in a hostile file's nesting.
+    loops = _spans(root, _LOOPS)
+    scopes = _spans(root, _SCOPES)
+    # Past that many loops and functions the file is not a node a student wrote by hand; what
+    # needs the nesting is not read (the order is a guess either way).
+    nesting = len(loops) + len(scopes) <= _NESTED
+    decodes = [(c, f) for c, f in calls if f.rsplit(".", 1)[-1] in _DECODE_CALLS][:_MOST]
+    decode = next((f for c, f in decodes if nesting and _in_loop(_span(c), loops, scopes)),
+                  None)
     if decode is not None:
         signs.append(Sign("slow", f"`{decode}` in a loop"))
     reader = next((f for _, f in calls if f.rsplit(".", 1)[-1] in _POINT_READERS), None)
@@ -74,7 +86,8 @@ def slow_signs(source: str) -> list[Sign]:
         signs.append(Sign("slow", f"`{reader}` (a Python object a point)"))
     if any(f in _SLEEPS for _, f in calls):
         signs.append(Sign("slow", "`sleep`"))
-    if any(_endless(w) for w in root.find_all(kind="while_statement")):
+    whiles = [w for w in root.find_all(kind="while_statement") if nesting and _forever(w)]
+    if any(_endless(w, loops, scopes) for w in whiles):
         signs.append(Sign("hang", "a `while True` with no `break`, `return` or `raise`"))
     return signs
 
@@ -84,34 +97,51 @@ def _callee(call: SgNode) -> str:
     return fn.text().replace(" ", "") if fn is not None else ""
 
 
-def _inside_loop(node: SgNode) -> bool:
-    for a in node.ancestors():
-        if a.kind() in _SCOPES:
-            return False
-        if a.kind() in _LOOPS:
-            return True
-    return False
+Span = tuple[int, int]
 
 
-def _endless(loop: SgNode) -> bool:
+def _span(node: SgNode) -> Span:
+    r = node.range()
+    return r.start.index, r.end.index
+
+
+def _spans(root: SgNode, kinds: set[str]) -> list[Span]:
+    return [_span(n) for kind in sorted(kinds) for n in root.find_all(kind=kind)]
+
+
+def _within(inner: Span, outer: Span) -> bool:
+    return outer[0] <= inner[0] and inner[1] <= outer[1] and inner != outer
+
+
+def _in_loop(at: Span, loops: list[Span], scopes: list[Span]) -> bool:
+    """Whether a loop runs the code at ``at`` again and again: a loop around it with no
+    function between (a function defined in a loop runs when it is called)."""
+    around = [sc for sc in scopes if _within(at, sc)]
+    return any(not any(_within(sc, lp) for sc in around) for lp in loops if _within(at, lp))
+
+
+def _forever(loop: SgNode) -> bool:
     cond = loop.field("condition")
-    if cond is None or cond.text().strip() not in ("True", "1"):
-        return False
+    return cond is not None and cond.text().strip() in ("True", "1")
+
+
+def _endless(loop: SgNode, loops: list[Span], scopes: list[Span]) -> bool:
     body = loop.field("body")
-    return body is None or not any(_exits(body, kind) for kind in
-                                   ("break_statement", "return_statement", "raise_statement"))
-
-
-def _exits(body: SgNode, kind: str) -> bool:
-    # A break inside a nested loop leaves that loop, not this one; a return inside a nested
-    # function leaves that function.
-    for node in body.find_all(kind=kind):
-        for a in node.ancestors():
-            if a == body:
-                return True
-            if a.kind() in _SCOPES or (kind == "break_statement" and a.kind() in _LOOPS):
-                break
-    return False
+    if body is None:
+        return True
+    inside = _span(body)
+    # A body of one statement has that statement's span.
+    inner_loops = [lp for lp in loops if _within(lp, inside) or lp == inside]
+    inner_scopes = [sc for sc in scopes if _within(sc, inside) or sc == inside]
+    for kind in ("break_statement", "return_statement", "raise_statement"):
+        # A break inside a nested loop leaves that loop, not this one; a return inside a
+        # nested function leaves that function.
+        walls = inner_scopes + (inner_loops if kind == "break_statement" else [])
+        for node in list(body.find_all(kind=kind))[:_MOST]:
+            at = _span(node)
+            if not any(_within(at, w) for w in walls):
+                return False
+    return True
 
 
 def expect(keys: list[str], past: Mapping[str, Mapping[str, Any]],
