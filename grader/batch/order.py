@@ -64,8 +64,8 @@ def slow_signs(source: str) -> list[Sign]:
     """
     root = SgRoot(source, "python").root()
     signs: list[Sign] = []
-    loops = [n for kind in ("for_statement", "for_in_clause") for n in root.find_all(kind=kind)]
-    over = next((o for o in map(point_loop_over, loops) if o is not None), None)
+    fors = [n for kind in ("for_statement", "for_in_clause") for n in root.find_all(kind=kind)]
+    over = next((o for o in map(point_loop_over, fors) if o is not None), None)
     if over is not None:
         signs.append(Sign("slow", f"a Python loop over `{over}`"))
     calls = [(c, _callee(c)) for c in root.find_all(kind="call")]
@@ -77,8 +77,8 @@ def slow_signs(source: str) -> list[Sign]:
     # needs the nesting is not read (the order is a guess either way).
     nesting = len(loops) + len(scopes) <= _NESTED
     decodes = [(c, f) for c, f in calls if f.rsplit(".", 1)[-1] in _DECODE_CALLS][:_MOST]
-    decode = next((f for c, f in decodes if nesting and _in_loop(_span(c), loops, scopes)),
-                  None)
+    decode = next((f for c, f in decodes if _in_loop(_span(c), loops, scopes)),
+                  None) if nesting else None
     if decode is not None:
         signs.append(Sign("slow", f"`{decode}` in a loop"))
     reader = next((f for _, f in calls if f.rsplit(".", 1)[-1] in _POINT_READERS), None)
@@ -86,7 +86,7 @@ def slow_signs(source: str) -> list[Sign]:
         signs.append(Sign("slow", f"`{reader}` (a Python object a point)"))
     if any(f in _SLEEPS for _, f in calls):
         signs.append(Sign("slow", "`sleep`"))
-    whiles = [w for w in root.find_all(kind="while_statement") if nesting and _forever(w)]
+    whiles = [w for w in root.find_all(kind="while_statement") if _forever(w)] if nesting else []
     if any(_endless(w, loops, scopes) for w in whiles):
         signs.append(Sign("hang", "a `while True` with no `break`, `return` or `raise`"))
     return signs

@@ -32,7 +32,6 @@ from grader.batch.order import describe as describe_order
 from grader.batch.order import expect, longest_first
 from grader.batch.plan import JobPlan, plan_jobs
 from grader.batch.shards import partition, write_shard
-from grader.batch.similarity import submission_source
 from grader.batch.state import Manifest, job_key, submission_sha256
 from grader.results import fault_results, write_results
 from grader.rubric import Rubric, RubricError, load_rubric, rubric_fingerprint
@@ -343,7 +342,7 @@ def run_batch(opts: BatchOptions) -> BatchResult:
     total = len(subs)
     if opts.shard is not None:
         subs = partition(subs, opts.shard[1])[opts.shard[0] - 1]
-    write_shard(out, opts.shard, subs, total)
+    sources = write_shard(out, opts.shard, subs, total)
     fp = rubric_fingerprint(opts.rubric)
     options = {"bags": str(opts.bags.resolve()) if opts.bags else None}
     if opts.quick:  # only when set, so a manifest from before --quick existed still matches
@@ -369,8 +368,7 @@ def run_batch(opts: BatchOptions) -> BatchResult:
                                     opts.force)
         except ValueError as exc:
             raise BatchError(str(exc)) from exc
-        expected = expect([j.sub.key for j in jobs], manifest.entries,
-                          {j.sub.key: submission_source(j.sub.path) for j in jobs},
+        expected = expect([j.sub.key for j in jobs], manifest.entries, sources,
                           opts.rubric.limits)
         rank = {k: i for i, k in enumerate(longest_first(list(expected), expected))}
         jobs.sort(key=lambda j: rank[j.sub.key])
@@ -386,7 +384,7 @@ def run_batch(opts: BatchOptions) -> BatchResult:
         except (OSError, ValueError):
             continue
         result.outcomes.append(Outcome(sub, doc))
-    write_outputs(opts, result)
+    write_outputs(opts, result, sources=sources)
     result.seconds = time.monotonic() - t0
     return result
 
@@ -492,8 +490,8 @@ def write_outputs(opts: BatchOptions, result: BatchResult, sources: dict[str, st
     Args:
         opts: The batch's options (its output folder, rubric, Canvas assignment).
         result: The outcomes.
-        sources: The submissions' source text by key (a merge of shards; default: read from
-            each submission).
+        sources: The submissions' source text by key (as the batch or its shards kept it;
+            default: read from each submission).
         sheets: Write each graded submission's checkoff sheet (a merge keeps its parts').
     """
     from grader.batch.index import write_index

@@ -69,7 +69,7 @@ def _sub_doc(sub: Submission) -> dict[str, Any]:
 
 
 def write_shard(out: Path, shard: tuple[int, int] | None, subs: list[Submission],
-                total: int) -> None:
+                total: int) -> dict[str, str]:
     """Keep what the merge needs in a part's output: who it graded and their source.
 
     Args:
@@ -77,16 +77,22 @@ def write_shard(out: Path, shard: tuple[int, int] | None, subs: list[Submission]
         shard: ``(K, N)``, or None for a whole batch (one part of one).
         subs: The submissions of this part.
         total: Submissions in the whole batch.
+
+    Returns:
+        Each submission's source text by key, as written (the batch's order and similarity
+        read it from here, not from the submissions again).
     """
     from grader.batch.similarity import submission_source
 
     src = out / ".batch" / SOURCES
     src.mkdir(parents=True, exist_ok=True)
-    for s in subs:
-        (src / f"{s.key}.txt").write_text(submission_source(s.path), encoding="utf-8")
+    sources = {s.key: submission_source(s.path) for s in subs}
+    for key, text in sources.items():
+        (src / f"{key}.txt").write_text(text, encoding="utf-8")
     k, n = shard or (1, 1)
     doc = {"shard": [k, n], "total": total, "submissions": [_sub_doc(s) for s in subs]}
     (out / ".batch" / SHARD_FILE).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    return sources
 
 
 def read_parts(dirs: list[Path]) -> tuple[list[tuple[Path, Submission]], dict[str, str]]:
